@@ -1,0 +1,61 @@
+"""The Sky panel in the 3D view's sidebar (N panel, tab "Clouds")."""
+import bpy
+
+
+class MULTIGENRE_UL_genres(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname):
+        row = layout.row(align=True)
+        row.prop(item, "enabled", text="")
+        species = "" if item.species == "NONE" else f" {item.species}"
+        row.label(text=f"{item.genre.capitalize()}{species}")
+
+
+class MULTIGENRE_PT_sky(bpy.types.Panel):
+    bl_idname = "MULTIGENRE_PT_sky"
+    bl_label = "Multigenre Sky"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Clouds"
+
+    def draw(self, context):
+        s = context.scene.multigenre_sky
+        layout = self.layout
+        layout.use_property_split = True
+        layout.operator("multigenre.load_sky", icon="FILE_FOLDER")
+        col = layout.column(align=True)
+        for name in ("x_range", "y_range", "z_range", "voxel_size", "seed"):
+            col.prop(s, name)
+        col = layout.column(align=True)
+        col.prop(s, "sun_elevation")
+        col.prop(s, "sun_azimuth")
+        col.prop(s, "wind")
+        row = layout.row()
+        row.template_list("MULTIGENRE_UL_genres", "", s, "genres", s, "active_genre", rows=3)
+        ops = row.column(align=True)
+        ops.operator_menu_enum("multigenre.add_genre", "genre", text="", icon="ADD")
+        ops.operator("multigenre.remove_genre", text="", icon="REMOVE")
+        if 0 <= s.active_genre < len(s.genres):
+            self._draw_genre(layout, s.genres[s.active_genre])
+        layout.prop(s, "output_path")
+        layout.prop(s, "memory_budget_gb")
+        layout.operator("multigenre.bake", icon="RENDER_STILL")
+
+    @staticmethod
+    def _draw_genre(layout, g):
+        box = layout.box()
+        box.prop(g, "species")
+        box.prop(g, "coverage_source")
+        if g.coverage_source == "CONSTANT":
+            box.prop(g, "coverage_value")
+        elif g.coverage_source == "IMAGE":
+            box.template_ID(g, "coverage_image", open="image.open")
+        else:
+            box.prop(g, "coverage_amount")
+            box.prop(g, "coverage_scale")
+        box.prop(g, "density")
+        for name in ("base_m", "thickness_m", "sigma", "fill", "shape_scale_xy_m", "erosion_strength",
+                     "terrain_follow"):
+            box.prop(g, name)
+
+
+classes = (MULTIGENRE_UL_genres, MULTIGENRE_PT_sky)

@@ -1,0 +1,85 @@
+"""Sky settings stored on the scene (``scene.multigenre_sky``), mirroring ``core.sky``.
+
+A genre's layer parameters are generated from ``genre_parameters.toml`` so
+their bounds and tooltips are the sky file's."""
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty,
+                       IntProperty, PointerProperty, StringProperty)
+
+from ..core import genres as genre_table
+
+
+def _genre_items(self, context):
+    return [(g, g.capitalize(), "") for g in genre_table.modelled_genres()]
+
+
+def _species_items(self, context):
+    g = genre_table.modelled_genres().get(self.genre)
+    names = tuple(g.species) if g else ("",)
+    return [(s or "NONE", s.capitalize() or "-", "") for s in names]
+
+
+def _layer_parameter_annotations():
+    out = {}
+    for spec in genre_table.parameter_specs():
+        label = spec.name.replace("_m", " (m)").replace("_", " ").strip().capitalize()
+        if spec.integer:
+            out[spec.name] = IntProperty(name=label, description=spec.doc, min=int(spec.min), max=int(spec.max),
+                                         default=int(spec.min))
+        else:
+            out[spec.name] = FloatProperty(name=label, description=spec.doc, min=spec.min, max=spec.max,
+                                           default=spec.min)
+    return out
+
+
+class MULTIGENRE_PG_genre(bpy.types.PropertyGroup):
+    __annotations__ = {
+        "genre": EnumProperty(name="Genre", items=_genre_items),
+        "species": EnumProperty(name="Species", items=_species_items),
+        "enabled": BoolProperty(name="Enabled", default=True),
+        "coverage_source": EnumProperty(name="Coverage", items=[
+            ("CONSTANT", "Constant", "The same coverage everywhere"),
+            ("IMAGE", "Image", "A coverage map laid over the domain (top edge = +y)"),
+            ("PROCEDURAL", "Procedural", "Noise thresholded to cover a fraction of the domain")]),
+        "coverage_value": FloatProperty(name="Value", min=0.0, max=1.0, default=1.0, subtype="FACTOR"),
+        "coverage_image": PointerProperty(name="Image", type=bpy.types.Image),
+        "coverage_amount": FloatProperty(name="Amount", min=0.0, max=1.0, default=0.5, subtype="FACTOR"),
+        "coverage_scale": FloatProperty(name="Scale (m)", min=1.0, default=10000.0),
+        "density": FloatProperty(name="Density", description="Multiplier on sigma", min=0.0, max=1000.0,
+                                 default=1.0),
+        **_layer_parameter_annotations(),
+    }
+
+    def reset_parameters(self):
+        species = None if self.species == "NONE" else self.species
+        for name, value in genre_table.defaults(self.genre, species).items():
+            setattr(self, name, value)
+
+
+class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
+    __annotations__ = {
+        "seed": IntProperty(name="Seed", min=0, default=0),
+        "x_range": FloatVectorProperty(name="X (m)", size=2, default=(-5000.0, 5000.0)),
+        "y_range": FloatVectorProperty(name="Y (m)", size=2, default=(-5000.0, 5000.0)),
+        "z_range": FloatVectorProperty(name="Altitude (m)", size=2, default=(0.0, 4000.0)),
+        "voxel_size": FloatProperty(name="Voxel Size (m)", min=0.5, max=10000.0, default=50.0),
+        "sun_elevation": FloatProperty(name="Sun Elevation", min=-90.0, max=90.0, default=35.0),
+        "sun_azimuth": FloatProperty(name="Sun Azimuth", min=-360.0, max=360.0, default=135.0),
+        "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0)),
+        "genres": CollectionProperty(type=MULTIGENRE_PG_genre),
+        "active_genre": IntProperty(name="Active Genre", default=0),
+        "output_path": StringProperty(name="Output", subtype="FILE_PATH", default="//clouds/sky.vdb"),
+        "memory_budget_gb": FloatProperty(name="Memory Budget (GiB)", min=0.01, default=8.0),
+        "volume_object": PointerProperty(name="Volume", type=bpy.types.Object),
+    }
+
+
+classes = (MULTIGENRE_PG_genre, MULTIGENRE_PG_sky)
+
+
+def register():
+    bpy.types.Scene.multigenre_sky = PointerProperty(type=MULTIGENRE_PG_sky)
+
+
+def unregister():
+    del bpy.types.Scene.multigenre_sky

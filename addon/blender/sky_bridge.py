@@ -1,0 +1,80 @@
+"""Between the scene's sky settings and ``core.sky.Sky``."""
+import numpy as np
+
+from ..core import sky as sky_mod
+
+
+def image_coverage(image):
+    """A Blender image's first channel as a coverage array, rows top to bottom (Blender stores bottom first)."""
+    w, h = image.size
+    if w == 0 or h == 0:
+        raise ValueError(f"coverage image {image.name!r} has no pixels (is its file missing?)")
+    buf = np.empty(w * h * image.channels, np.float32)
+    image.pixels.foreach_get(buf)
+    return buf.reshape(h, w, image.channels)[::-1, :, 0].astype(np.float64)
+
+
+def to_sky(settings, name="sky"):
+    """A core Sky from ``scene.multigenre_sky``; raises SkyFileError with the property's name on bad values."""
+    data = {
+        "name": name, "seed": settings.seed,
+        "domain": {"x": list(settings.x_range), "y": list(settings.y_range), "z": list(settings.z_range),
+                   "voxel_size": settings.voxel_size},
+        "sun": {"elevation_deg": settings.sun_elevation, "azimuth_deg": settings.sun_azimuth},
+        "wind": {"velocity": list(settings.wind)},
+        "bake": {"memory_budget_gb": settings.memory_budget_gb},
+        "genres": {},
+    }
+    arrays = {}
+    for item in settings.genres:
+        if not item.enabled:
+            continue
+        if item.genre in data["genres"]:
+            raise sky_mod.SkyFileError(f"genre {item.genre!r} is listed twice; remove one")
+        entry = {name: getattr(item, name) for name in sky_mod.genre_table.parameter_names()}
+        entry["density"] = item.density
+        if item.species != "NONE":
+            entry["species"] = item.species
+        if item.coverage_source == "CONSTANT":
+            entry["coverage"] = item.coverage_value
+        elif item.coverage_source == "PROCEDURAL":
+            entry["coverage"] = {"source": "procedural", "amount": item.coverage_amount,
+                                 "scale_m": item.coverage_scale}
+        else:
+            if item.coverage_image is None:
+                raise sky_mod.SkyFileError(f"genre {item.genre!r}: coverage is 'Image' but no image is set")
+            arrays[item.genre] = image_coverage(item.coverage_image)
+            entry["coverage"] = 1.0
+        data["genres"][item.genre] = entry
+    sky = sky_mod.from_dict(data)
+    for genre, array in arrays.items():
+        cov = sky.layer(genre).coverage
+        cov.source, cov.array = "array", array
+    return sky
+
+
+def from_sky(sky, settings, load_image):
+    """Fill ``scene.multigenre_sky`` from a core Sky (``load_image(path)`` returns a bpy Image)."""
+    d = sky.domain
+    settings.seed = sky.seed
+    settings.x_range, settings.y_range, settings.z_range = d.x, d.y, d.z
+    settings.voxel_size = d.voxel_size
+    settings.sun_elevation, settings.sun_azimuth = sky.sun.elevation_deg, sky.sun.azimuth_deg
+    settings.wind = sky.wind.velocity
+    settings.memory_budget_gb = sky.memory_budget_gb
+    settings.genres.clear()
+    for layer in sky.genres:
+        item = settings.genres.add()
+        item.genre = layer.genre
+        item.species = layer.species or "NONE"
+        for name, value in layer.params.items():
+            setattr(item, name, value)
+        item.density = layer.density
+        cov = layer.coverage
+        if cov.source == "constant":
+            item.coverage_source, item.coverage_value = "CONSTANT", cov.value
+        elif cov.source == "procedural":
+            item.coverage_source = "PROCEDURAL"
+            item.coverage_amount, item.coverage_scale = cov.amount, cov.scale_m
+        else:
+            item.coverage_source, item.coverage_image = "IMAGE", load_image(cov.image)

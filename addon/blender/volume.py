@@ -1,0 +1,48 @@
+"""The Volume object that shows a baked sky."""
+import os
+
+import bpy
+
+from ...node_groups import cloud_material
+
+OBJECT_NAME = "Multigenre Sky"
+
+
+def blend_path(path):
+    """A path as the .blend should store it: relative ('//...') when the file is saved."""
+    if bpy.data.filepath:
+        try:
+            return bpy.path.relpath(path)
+        except ValueError:  # another drive
+            return path
+    return path
+
+
+def output_path(settings):
+    """Absolute path of the bake output; unsaved files resolve '//' against the working folder."""
+    path = settings.output_path
+    if path.startswith("//") and not bpy.data.filepath:
+        return os.path.abspath(path[2:])
+    return bpy.path.abspath(path)
+
+
+def update(scene, settings, vdb_path):
+    """Create or update the sky's Volume object to show ``vdb_path``."""
+    obj = settings.volume_object
+    if obj is None or obj.type != "VOLUME" or obj.name not in bpy.data.objects:
+        volume = bpy.data.volumes.new(OBJECT_NAME)
+        obj = bpy.data.objects.new(OBJECT_NAME, volume)
+        scene.collection.objects.link(obj)
+        cloud_material.drive_object_scale(obj, scene)
+        settings.volume_object = obj
+    volume = obj.data
+    volume.filepath = blend_path(vdb_path)
+    volume.is_sequence = False
+    volume.grids.unload()
+    if not volume.grids.load():
+        raise RuntimeError(f"Blender could not load {vdb_path}: {volume.grids.error_message}")
+    material = cloud_material.build(scene)
+    if material.name not in volume.materials:
+        volume.materials.clear()
+        volume.materials.append(material)
+    return obj

@@ -1,0 +1,29 @@
+"""Blender ships OpenVDB and OpenImageIO Python modules; this finds them.
+
+Inside Blender they import directly.  With the ``bpy`` module from PyPI they
+appear once ``bpy.utils.expose_bundled_modules()`` has run.  Nothing else of
+``bpy`` is used, so the core stays usable wherever those modules exist.
+"""
+import importlib
+
+
+def _import_bundled(*names):
+    for name in names:
+        try:
+            return importlib.import_module(name)
+        except ImportError:
+            pass
+    try:
+        import bpy
+    except ImportError as exc:
+        raise ImportError(f"{names[0]} is not importable and Blender's bpy module is not installed") from exc
+    bpy.utils.expose_bundled_modules()
+    return importlib.import_module(names[0])
+
+
+def openvdb():
+    return _import_bundled("openvdb", "pyopenvdb")
+
+
+def openimageio():
+    return _import_bundled("OpenImageIO")

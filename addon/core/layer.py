@@ -1,0 +1,164 @@
+"""Density of the layer genres (every genre but the cumulonimbus), evaluated brick by brick.
+
+For a genre with parameters from ``genre_parameters.toml``, at p = (x, y, z):
+
+    z' = z - terrain_follow * e~(x, y)                      (e~: filtered terrain)
+    b  = base + base_jitter * (2 N0(x, y) - 1)              base, modulated by noise
+    H  = thickness * (1 + top_jitter * (2 N1(x, y) - 1))    thickness, modulated by noise
+    h  = (z' - b) / H,   outside [0, 1] the density is 0
+    g  = smoothstep(0, bottom_fade, h) * (1 - smoothstep(1 - top_fade, 1, h))
+    phi = (1 - shape_worley) * fBm_Perlin(q) + shape_worley * T_Worley(q)
+          with q = (x / shape_scale_xy, y / shape_scale_xy, z / shape_scale_z)
+    s  = (phi * g - (1 - fill)) / fill                      the low-frequency shape
+    e  = erosion_strength * ((1 - erosion_worley) * fBm_Perlin(r) + erosion_worley * (1 - T_Worley(r)))
+          with r = p / erosion_scale, octaves of rising frequency
+    d  = clamp(s - e, 0, 1)
+    sigma = C_t(x, y) * sigma_t * d,   mu = lerp(mu_bottom, mu_top, h)
+
+N0, N1 are Blender Noise Texture (Perlin) octaves over x-y; fBm_Perlin sums
+them with lacunarity 2 and gain 0.5; T_Worley is the completed-Worley
+turbulence with lacunarity 3 and persistence 0.33 (paper, Figure 3).  Genres
+are summed in a fixed order, and mu is the sigma-weighted mean of theirs.
+"""
+import numpy as np
+from numba import njit, prange
+
+from . import genres, noise
+
+BRICK = 8
+MAX_OCTAVES = 8
+N_STREAMS = 6
+(STREAM_BASE, STREAM_TOP, STREAM_SHAPE_PERLIN, STREAM_SHAPE_WORLEY,
+ STREAM_EROSION_PERLIN, STREAM_EROSION_WORLEY) = range(N_STREAMS)
+
+# Indices into the parameter vector; checked against genre_parameters.toml below.
+(BASE, THICKNESS, BASE_JITTER, TOP_JITTER, JITTER_SCALE, BOTTOM_FADE, TOP_FADE, SHAPE_XY, SHAPE_Z,
+ SHAPE_OCTAVES, SHAPE_WORLEY, FILL, EROSION_SCALE, EROSION_OCTAVES, EROSION_STRENGTH, EROSION_WORLEY,
+ SIGMA, MU_BOTTOM, MU_TOP, TERRAIN_FOLLOW) = range(20)
+_ORDER = ("base_m", "thickness_m", "base_jitter_m", "top_jitter", "jitter_scale_m", "bottom_fade", "top_fade",
+          "shape_scale_xy_m", "shape_scale_z_m", "shape_octaves", "shape_worley", "fill", "erosion_scale_m",
+          "erosion_octaves", "erosion_strength", "erosion_worley", "sigma", "mu_bottom", "mu_top",
+          "terrain_follow")
+assert genres.parameter_names() == _ORDER, "layer.py indices disagree with genre_parameters.toml"
+
+LACUNARITY_PERLIN, GAIN_PERLIN = 2.0, 0.5
+LACUNARITY_WORLEY, PERSISTENCE_WORLEY = 3.0, 0.33
+
+
+def offsets_for(seed, genre_number):
+    """Per-stream, per-octave noise offsets of one genre: shape (N_STREAMS, MAX_OCTAVES, 3)."""
+    return np.stack([noise.octave_offsets(seed, genre_number * 16 + s, MAX_OCTAVES) for s in range(N_STREAMS)])
+
+
+@njit(inline="always", cache=True)
+def _smoothstep(e0, e1, x):
+    if e1 <= e0:
+        return 1.0 if x >= e1 else 0.0
+    t = min(1.0, max(0.0, (x - e0) / (e1 - e0)))
+    return t * t * (3.0 - 2.0 * t)
+
+
+@njit(cache=True)
+def column_bounds(x, y, zoff, prm, off):
+    """Base altitude and thickness of the layer above column (x, y), terrain offset included."""
+    u = x / prm[JITTER_SCALE]
+    v = y / prm[JITTER_SCALE]
+    n0 = noise.noise_texture(u + off[STREAM_BASE, 0, 0], v + off[STREAM_BASE, 0, 1], off[STREAM_BASE, 0, 2])
+    n1 = noise.noise_texture(u + off[STREAM_TOP, 0, 0], v + off[STREAM_TOP, 0, 1], off[STREAM_TOP, 0, 2])
+    base = prm[BASE] + prm[BASE_JITTER] * (2.0 * n0 - 1.0) + prm[TERRAIN_FOLLOW] * zoff
+    thickness = prm[THICKNESS] * (1.0 + prm[TOP_JITTER] * (2.0 * n1 - 1.0))
+    return base, thickness
+
+
+@njit(inline="always", cache=True)
+def _mix_noise(x, y, z, octaves, worley_weight, perlin_offsets, worley_offsets, invert_worley):
+    value = 0.0
+    if worley_weight < 1.0:
+        value += (1.0 - worley_weight) * noise.fbm_perlin(x, y, z, octaves, LACUNARITY_PERLIN, GAIN_PERLIN,
+                                                          perlin_offsets)
+    if worley_weight > 0.0:
+        t = noise.worley_turbulence(x, y, z, octaves, LACUNARITY_WORLEY, PERSISTENCE_WORLEY, worley_offsets)
+        value += worley_weight * ((1.0 - t) if invert_worley else t)
+    return value
+
+
+@njit(cache=True)
+def density(x, y, z, h, prm, off):
+    """Unit density d in [0, 1] of a layer genre at p, given the relative height h in the layer."""
+    if h < 0.0 or h > 1.0:
+        return 0.0
+    g = _smoothstep(0.0, prm[BOTTOM_FADE], h) * (1.0 - _smoothstep(1.0 - prm[TOP_FADE], 1.0, h))
+    if g <= 0.0:
+        return 0.0
+    sx = x / prm[SHAPE_XY]
+    sy = y / prm[SHAPE_XY]
+    sz = z / prm[SHAPE_Z]
+    phi = _mix_noise(sx, sy, sz, np.int64(prm[SHAPE_OCTAVES]), prm[SHAPE_WORLEY],
+                     off[STREAM_SHAPE_PERLIN], off[STREAM_SHAPE_WORLEY], False)
+    s = (phi * g - (1.0 - prm[FILL])) / prm[FILL]
+    if s <= 0.0:
+        return 0.0
+    erosion = 0.0
+    octaves = np.int64(prm[EROSION_OCTAVES])
+    if octaves > 0 and prm[EROSION_STRENGTH] > 0.0:
+        inv = 1.0 / prm[EROSION_SCALE]
+        erosion = prm[EROSION_STRENGTH] * _mix_noise(x * inv, y * inv, z * inv, octaves, prm[EROSION_WORLEY],
+                                                     off[STREAM_EROSION_PERLIN], off[STREAM_EROSION_WORLEY], True)
+    return min(1.0, max(0.0, s - erosion))
+
+
+@njit(parallel=True, cache=True)
+def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0, h, nx, ny, nz,
+                    out_sigma, out_mu):
+    """Evaluate sigma and mu on bricks of 8^3 voxels.
+
+    origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which
+    genres to evaluate in each brick; params (G, P); offsets (G, streams,
+    octaves, 3); coverage and zoff (G, nx, ny).  Voxel (i, j, k) has its centre
+    at (x0 + (i + 0.5) h, ...).  Voxels outside the domain stay 0."""
+    n_genres = params.shape[0]
+    for b in prange(origins.shape[0]):
+        sig = out_sigma[b]
+        smu = out_mu[b]
+        sig[:] = 0.0
+        smu[:] = 0.0
+        ox, oy, oz = origins[b, 0], origins[b, 1], origins[b, 2]
+        z_lo = z0 + oz * h
+        z_hi = z0 + (oz + BRICK) * h
+        for g in range(n_genres):
+            if not masks[b, g]:
+                continue
+            prm = params[g]
+            off = offsets[g]
+            for i in range(BRICK):
+                ix = ox + i
+                if ix >= nx:
+                    break
+                x = x0 + (ix + 0.5) * h
+                for j in range(BRICK):
+                    iy = oy + j
+                    if iy >= ny:
+                        break
+                    c = coverage[g, ix, iy]
+                    if c <= 0.0:
+                        continue
+                    y = y0 + (iy + 0.5) * h
+                    base, thickness = column_bounds(x, y, zoff[g, ix, iy], prm, off)
+                    if base > z_hi or base + thickness < z_lo:
+                        continue
+                    for k in range(BRICK):
+                        iz = oz + k
+                        if iz >= nz:
+                            break
+                        z = z0 + (iz + 0.5) * h
+                        rel = (z - base) / thickness
+                        d = density(x, y, z, rel, prm, off)
+                        if d > 0.0:
+                            s = c * prm[SIGMA] * d
+                            sig[i, j, k] += s
+                            smu[i, j, k] += s * (prm[MU_BOTTOM] + (prm[MU_TOP] - prm[MU_BOTTOM]) * rel)
+        for i in range(BRICK):
+            for j in range(BRICK):
+                for k in range(BRICK):
+                    if sig[i, j, k] > 0.0:
+                        smu[i, j, k] = min(1.0, max(0.0, smu[i, j, k] / sig[i, j, k]))

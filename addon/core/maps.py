@@ -1,0 +1,78 @@
+"""2-D maps over the domain's x-y extent: reading images and sampling them at voxel columns.
+
+Images are laid over the domain as a map is viewed: the first row is the
+domain's +y edge, the first column its -x edge.  Sampling is bilinear between
+pixel centres, clamped at the edges.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from . import bundled
+
+
+def read_image(path, channel=0):
+    """One channel of an image file (PNG, EXR, TIFF, ... or a 2-D ``.npy``) as float64, rows top to bottom."""
+    path = Path(path)
+    if path.suffix.lower() == ".npy":
+        data = np.load(path)
+        if data.ndim == 3:
+            data = data[..., channel]
+        if data.ndim != 2:
+            raise ValueError(f"{path}: a .npy map must be 2-D, got shape {data.shape}")
+        return data.astype(np.float64)
+    oiio = bundled.openimageio()
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise ValueError(f"{path}: cannot read image: {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        if channel >= spec.nchannels:
+            raise ValueError(f"{path}: has {spec.nchannels} channel(s), channel {channel} asked for")
+        pixels = inp.read_image(0, 0, channel, channel + 1, "float")
+    finally:
+        inp.close()
+    return np.asarray(pixels, np.float64).reshape(spec.height, spec.width)
+
+
+def column_centres(domain):
+    """x and y of the voxel column centres (1-D arrays)."""
+    nx, ny, _ = domain.shape()
+    h = domain.voxel_size
+    return domain.x[0] + (np.arange(nx) + 0.5) * h, domain.y[0] + (np.arange(ny) + 0.5) * h
+
+
+def sample_over_domain(image, domain):
+    """Bilinear samples of a 2-D array laid over the domain, at voxel column centres: shape (nx, ny)."""
+    image = np.asarray(image, np.float64)
+    rows, cols = image.shape
+    xs, ys = column_centres(domain)
+    u = (xs - domain.x[0]) / (domain.x[1] - domain.x[0]) * cols - 0.5
+    v = (domain.y[1] - ys) / (domain.y[1] - domain.y[0]) * rows - 0.5
+    u = np.clip(u, 0.0, cols - 1.0)
+    v = np.clip(v, 0.0, rows - 1.0)
+    c0 = np.minimum(np.floor(u).astype(np.int64), cols - 2 if cols > 1 else 0)
+    r0 = np.minimum(np.floor(v).astype(np.int64), rows - 2 if rows > 1 else 0)
+    c1 = np.minimum(c0 + 1, cols - 1)
+    r1 = np.minimum(r0 + 1, rows - 1)
+    fu = (u - c0)[:, None]
+    fv = (v - r0)[None, :]
+    top = image[r0[None, :], c0[:, None]] * (1 - fu) + image[r0[None, :], c1[:, None]] * fu
+    bottom = image[r1[None, :], c0[:, None]] * (1 - fu) + image[r1[None, :], c1[:, None]] * fu
+    return top * (1 - fv) + bottom * fv
+
+
+def gaussian_filter(field, sigma_cells):
+    """Separable Gaussian low-pass of a 2-D array, edges extended; sigma in cells (0: unchanged)."""
+    if sigma_cells <= 0:
+        return np.array(field, np.float64)
+    radius = int(np.ceil(3 * sigma_cells))
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma_cells) ** 2)
+    taps /= taps.sum()
+    out = np.asarray(field, np.float64)
+    for axis in (0, 1):
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (radius, radius)
+        padded = np.pad(out, pad, mode="edge")
+        out = np.apply_along_axis(lambda line: np.convolve(line, taps, mode="valid"), axis, padded)
+    return out

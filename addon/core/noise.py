@@ -1,0 +1,348 @@
+"""Noise kernels that reproduce Blender's Noise Texture and Voronoi Texture.
+
+The scalar functions follow the definitions Blender uses for its 3-D Perlin
+noise (Jenkins lookup3 hash, quintic fade, gradient set of 12 directions,
+scale 0.9820, period 100000 per axis) and for Voronoi F1 (one jittered point
+per unit cell, 3x3x3 search, Euclidean distance), so a node group built from
+those nodes shows the same field as the Python evaluator.  Octave sums (fBm,
+completed-Worley turbulence) are ours.
+
+Everything here is compiled with numba; the ``*_points`` functions are the
+vectorised entry points over arrays of points.  Each point is evaluated
+independently, so results are bit-identical whatever the thread count.
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+_M32 = 0xFFFFFFFF
+_PERLIN_PERIOD = 100000.0
+_PERLIN_SCALE_3D = 0.9820
+_INV_2POW31 = 1.0 / 2147483648.0
+
+
+@njit(inline="always", cache=True)
+def _rot(x, k):
+    return ((x << k) | (x >> (32 - k))) & _M32
+
+
+@njit(inline="always", cache=True)
+def _final(a, b, c):
+    c ^= b
+    c = (c - _rot(b, 14)) & _M32
+    a ^= c
+    a = (a - _rot(c, 11)) & _M32
+    b ^= a
+    b = (b - _rot(a, 25)) & _M32
+    c ^= b
+    c = (c - _rot(b, 16)) & _M32
+    a ^= c
+    a = (a - _rot(c, 4)) & _M32
+    b ^= a
+    b = (b - _rot(a, 14)) & _M32
+    c ^= b
+    c = (c - _rot(b, 24)) & _M32
+    return c
+
+
+@njit(inline="always", cache=True)
+def _mix(a, b, c):
+    a = (a - c) & _M32
+    a ^= _rot(c, 4)
+    c = (c + b) & _M32
+    b = (b - a) & _M32
+    b ^= _rot(a, 6)
+    a = (a + c) & _M32
+    c = (c - b) & _M32
+    c ^= _rot(b, 8)
+    b = (b + a) & _M32
+    a = (a - c) & _M32
+    a ^= _rot(c, 16)
+    c = (c + b) & _M32
+    b = (b - a) & _M32
+    b ^= _rot(a, 19)
+    a = (a + c) & _M32
+    c = (c - b) & _M32
+    c ^= _rot(b, 4)
+    b = (b + a) & _M32
+    return a, b, c
+
+
+@njit(cache=True)
+def hash_uint3(kx, ky, kz):
+    """Jenkins lookup3 hash of three 32-bit integers (negative ones wrap)."""
+    a = (0xDEADBEEF + (3 << 2) + 13 + (kx & _M32)) & _M32
+    b = (0xDEADBEEF + (3 << 2) + 13 + (ky & _M32)) & _M32
+    c = (0xDEADBEEF + (3 << 2) + 13 + (kz & _M32)) & _M32
+    return _final(a, b, c)
+
+
+@njit(cache=True)
+def hash_uint4(kx, ky, kz, kw):
+    init = 0xDEADBEEF + (4 << 2) + 13
+    a = (init + (kx & _M32)) & _M32
+    b = (init + (ky & _M32)) & _M32
+    c = (init + (kz & _M32)) & _M32
+    a, b, c = _mix(a, b, c)
+    a = (a + (kw & _M32)) & _M32
+    return _final(a, b, c)
+
+
+@njit(inline="always", cache=True)
+def _fade(t):
+    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+
+
+@njit(inline="always", cache=True)
+def _grad3(h, x, y, z):
+    h &= 15
+    u = x if h < 8 else y
+    vt = x if (h == 12 or h == 14) else z
+    v = y if h < 4 else vt
+    if h & 1:
+        u = -u
+    if h & 2:
+        v = -v
+    return u + v
+
+
+@njit(inline="always", cache=True)
+def _lerp(a, b, t):
+    return (1.0 - t) * a + t * b
+
+
+@njit(cache=True)
+def _perlin_unscaled(x, y, z):
+    fx0 = math.floor(x)
+    fy0 = math.floor(y)
+    fz0 = math.floor(z)
+    X = np.int64(fx0)
+    Y = np.int64(fy0)
+    Z = np.int64(fz0)
+    fx = x - fx0
+    fy = y - fy0
+    fz = z - fz0
+    u = _fade(fx)
+    v = _fade(fy)
+    w = _fade(fz)
+    g000 = _grad3(hash_uint3(X, Y, Z), fx, fy, fz)
+    g100 = _grad3(hash_uint3(X + 1, Y, Z), fx - 1.0, fy, fz)
+    g010 = _grad3(hash_uint3(X, Y + 1, Z), fx, fy - 1.0, fz)
+    g110 = _grad3(hash_uint3(X + 1, Y + 1, Z), fx - 1.0, fy - 1.0, fz)
+    g001 = _grad3(hash_uint3(X, Y, Z + 1), fx, fy, fz - 1.0)
+    g101 = _grad3(hash_uint3(X + 1, Y, Z + 1), fx - 1.0, fy, fz - 1.0)
+    g011 = _grad3(hash_uint3(X, Y + 1, Z + 1), fx, fy - 1.0, fz - 1.0)
+    g111 = _grad3(hash_uint3(X + 1, Y + 1, Z + 1), fx - 1.0, fy - 1.0, fz - 1.0)
+    bottom = _lerp(_lerp(g000, g100, u), _lerp(g010, g110, u), v)
+    top = _lerp(_lerp(g001, g101, u), _lerp(g011, g111, u), v)
+    return _lerp(bottom, top, w)
+
+
+@njit(cache=True)
+def perlin(x, y, z):
+    """Blender's signed 3-D Perlin noise, roughly in [-1, 1].
+
+    Coordinates repeat every 100000 units, as in Blender (C fmod keeps the
+    sign, so negative coordinates stay negative)."""
+    # Blender adds half a cell beyond 1e6, where float32 coordinates land on lattice points.
+    x = np.fmod(x, _PERLIN_PERIOD) + (0.5 if abs(x) >= 1.0e6 else 0.0)
+    y = np.fmod(y, _PERLIN_PERIOD) + (0.5 if abs(y) >= 1.0e6 else 0.0)
+    z = np.fmod(z, _PERLIN_PERIOD) + (0.5 if abs(z) >= 1.0e6 else 0.0)
+    return _perlin_unscaled(x, y, z) * _PERLIN_SCALE_3D
+
+
+@njit(cache=True)
+def noise_texture(x, y, z):
+    """Fac of Blender's Noise Texture (3D, Perlin, Detail 0, Distortion 0, Normalize on), in [0, 1]."""
+    return 0.5 * perlin(x, y, z) + 0.5
+
+
+@njit(inline="always", cache=True)
+def _wrap_i32(v):
+    return ((v + 0x80000000) & _M32) - 0x80000000
+
+
+@njit(cache=True)
+def hash_pcg3d_i(x, y, z):
+    """Blender's signed-integer PCG 3-D hash (Jarzynski and Olano 2020, as modified for OSL):
+    wrap-around int32 arithmetic, arithmetic shift, result masked to 31 bits."""
+    x = _wrap_i32(x * 1664525 + 1013904223)
+    y = _wrap_i32(y * 1664525 + 1013904223)
+    z = _wrap_i32(z * 1664525 + 1013904223)
+    x = _wrap_i32(x + y * z)
+    y = _wrap_i32(y + z * x)
+    z = _wrap_i32(z + x * y)
+    x ^= x >> 16
+    y ^= y >> 16
+    z ^= z >> 16
+    x = _wrap_i32(x + y * z)
+    y = _wrap_i32(y + z * x)
+    z = _wrap_i32(z + x * y)
+    return x & 0x7FFFFFFF, y & 0x7FFFFFFF, z & 0x7FFFFFFF
+
+
+@njit(inline="always", cache=True)
+def _u31_to_unit(h):
+    # float(h) / float(0x7FFFFFFF) in float32, where float(0x7FFFFFFF) rounds to 2**31.
+    return np.float32(h) * _INV_2POW31
+
+
+@njit(cache=True)
+def worley_f1(x, y, z):
+    """Distance to the nearest feature point, as Blender's Voronoi Texture (3D, F1, Euclidean, Randomness 1).
+
+    One feature point per unit cell at cell + hash_pcg3d_i(cell); the 27 cells
+    around the point are searched."""
+    cx = math.floor(x)
+    cy = math.floor(y)
+    cz = math.floor(z)
+    lx = x - cx
+    ly = y - cy
+    lz = z - cz
+    ix = np.int64(cx)
+    iy = np.int64(cy)
+    iz = np.int64(cz)
+    best = 3.4028234663852886e38
+    for k in range(-1, 2):
+        for j in range(-1, 2):
+            for i in range(-1, 2):
+                hx, hy, hz = hash_pcg3d_i(ix + i, iy + j, iz + k)
+                dx = i + _u31_to_unit(hx) - lx
+                dy = j + _u31_to_unit(hy) - ly
+                dz = k + _u31_to_unit(hz) - lz
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if d < best:
+                    best = d
+    return best
+
+
+@njit(cache=True)
+def completed_worley(x, y, z):
+    """The paper's completed Worley noise, 1 - F1 clamped to [0, 1]: billows rather than cells."""
+    return min(1.0, max(0.0, 1.0 - worley_f1(x, y, z)))
+
+
+@njit(cache=True)
+def fbm_perlin(x, y, z, octaves, lacunarity, gain, offsets):
+    """Normalised fBm of Blender's Noise Texture Fac, in [0, 1].
+
+    ``offsets`` is an (octaves, 3) array added to each octave's coordinates so
+    that the lattices of successive octaves do not line up (and so a seed
+    changes the field)."""
+    total = 0.0
+    norm = 0.0
+    amp = 1.0
+    freq = 1.0
+    for o in range(octaves):
+        total += amp * noise_texture(x * freq + offsets[o, 0], y * freq + offsets[o, 1], z * freq + offsets[o, 2])
+        norm += amp
+        amp *= gain
+        freq *= lacunarity
+    return total / norm
+
+
+@njit(cache=True)
+def worley_turbulence(x, y, z, octaves, lacunarity, persistence, offsets):
+    """Normalised sum of completed Worley octaves (paper Figure 3 uses lacunarity 3, persistence 0.33), in [0, 1]."""
+    total = 0.0
+    norm = 0.0
+    amp = 1.0
+    freq = 1.0
+    for o in range(octaves):
+        total += amp * completed_worley(x * freq + offsets[o, 0], y * freq + offsets[o, 1], z * freq + offsets[o, 2])
+        norm += amp
+        amp *= persistence
+        freq *= lacunarity
+    return total / norm
+
+
+# ---------------------------------------------------------------- vectorised entry points
+
+@njit(parallel=True, cache=True)
+def _map_points(points, kind, out):
+    for n in prange(points.shape[0]):
+        x, y, z = points[n, 0], points[n, 1], points[n, 2]
+        if kind == 0:
+            out[n] = perlin(x, y, z)
+        elif kind == 1:
+            out[n] = noise_texture(x, y, z)
+        elif kind == 2:
+            out[n] = worley_f1(x, y, z)
+        else:
+            out[n] = completed_worley(x, y, z)
+
+
+@njit(parallel=True, cache=True)
+def _octaves_points(points, kind, octaves, lacunarity, gain, offsets, out):
+    for n in prange(points.shape[0]):
+        x, y, z = points[n, 0], points[n, 1], points[n, 2]
+        if kind == 0:
+            out[n] = fbm_perlin(x, y, z, octaves, lacunarity, gain, offsets)
+        else:
+            out[n] = worley_turbulence(x, y, z, octaves, lacunarity, gain, offsets)
+
+
+def _as_points(points):
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {np.shape(points)}")
+    return pts
+
+
+def _map(points, kind):
+    pts = _as_points(points)
+    out = np.empty(pts.shape[0], np.float64)
+    _map_points(pts, kind, out)
+    return out
+
+
+def perlin_points(points):
+    """Signed Perlin noise at each row of an (N, 3) array."""
+    return _map(points, 0)
+
+
+def noise_texture_points(points):
+    """Blender Noise Texture Fac (one octave) at each row of an (N, 3) array."""
+    return _map(points, 1)
+
+
+def worley_f1_points(points):
+    """Blender Voronoi Texture F1 distance at each row of an (N, 3) array."""
+    return _map(points, 2)
+
+
+def completed_worley_points(points):
+    return _map(points, 3)
+
+
+def octave_offsets(seed, stream, octaves):
+    """Deterministic per-octave coordinate offsets, in [0, 1000) noise units, for a seed and a stream id.
+
+    The node groups use the same offsets, so they are computed by the same hash."""
+    out = np.empty((octaves, 3), np.float64)
+    for o in range(octaves):
+        for axis in range(3):
+            out[o, axis] = 1000.0 * int(hash_uint4(int(seed), int(stream), o, axis)) / 4294967296.0
+    return out
+
+
+def fbm_perlin_points(points, octaves=4, lacunarity=2.0, gain=0.5, seed=0, stream=0):
+    _check_octaves(octaves)
+    pts = _as_points(points)
+    out = np.empty(pts.shape[0], np.float64)
+    _octaves_points(pts, 0, octaves, float(lacunarity), float(gain), octave_offsets(seed, stream, octaves), out)
+    return out
+
+
+def worley_turbulence_points(points, octaves=3, lacunarity=3.0, persistence=0.33, seed=0, stream=0):
+    _check_octaves(octaves)
+    pts = _as_points(points)
+    out = np.empty(pts.shape[0], np.float64)
+    _octaves_points(pts, 1, octaves, float(lacunarity), float(persistence), octave_offsets(seed, stream, octaves), out)
+    return out
+
+
+def _check_octaves(octaves):
+    if int(octaves) != octaves or not 1 <= octaves <= 12:
+        raise ValueError(f"octaves must be an integer from 1 to 12, got {octaves!r}")

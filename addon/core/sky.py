@@ -1,0 +1,288 @@
+"""The sky description: domain, seed, genres with their coverage, sun, wind, terrain.
+
+``load(path)`` reads a TOML sky file and validates it: unknown keys, wrong
+types, out-of-range values and missing files raise :class:`SkyFileError` with
+a message that names the field and says what is allowed.  The dataclasses are
+the object model that the bake, the command line and the Blender properties
+share.
+"""
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import genres as genre_table
+
+
+class SkyFileError(ValueError):
+    """A sky description that cannot be used; the message names the field."""
+
+
+@dataclass
+class Domain:
+    x: tuple = (-5000.0, 5000.0)   # metres
+    y: tuple = (-5000.0, 5000.0)
+    z: tuple = (0.0, 4000.0)
+    voxel_size: float = 50.0
+
+    def shape(self):
+        """Voxel counts along x, y, z (the domain is rounded up to whole voxels)."""
+        return tuple(max(1, math.ceil((hi - lo) / self.voxel_size - 1e-9)) for lo, hi in (self.x, self.y, self.z))
+
+    @property
+    def origin(self):
+        return (self.x[0], self.y[0], self.z[0])
+
+
+@dataclass
+class Coverage:
+    """Where a genre is, C_t(x, y) in [0, 1]: a constant, an image over the domain, or procedural noise."""
+    source: str = "constant"        # constant | image | procedural
+    value: float = 1.0              # constant
+    image: Path = None              # image: PNG, EXR, TIFF or .npy; row 0 is the domain's +y edge
+    channel: int = 0
+    scale_m: float = 10000.0        # procedural: wavelength
+    amount: float = 0.5             # procedural: fraction of the domain covered
+    softness: float = 0.1           # procedural: width of the transition
+    array: object = None            # array: an in-memory 2-D map, rows top (+y) to bottom (Blender images)
+
+
+@dataclass
+class GenreLayer:
+    genre: str
+    species: str
+    coverage: Coverage
+    params: dict                    # every layer parameter, defaults merged with overrides
+    density: float = 1.0            # multiplier on sigma
+
+
+@dataclass
+class Sun:
+    elevation_deg: float = 35.0
+    azimuth_deg: float = 135.0      # clockwise from +y (north) towards +x (east)
+    irradiance: float = 1.0         # W/m^2 at the top of the atmosphere, relative; Blender Sun strength
+
+
+@dataclass
+class Wind:
+    velocity: tuple = (0.0, 0.0)          # m/s at cloud level
+    upper_velocity: tuple = (0.0, 0.0)    # m/s near the tropopause (pushes anvils)
+
+
+@dataclass
+class Terrain:
+    source: str = "none"            # none | image
+    image: Path = None
+    height_range: tuple = (0.0, 1000.0)   # metres for image values 0 and 1
+    filter_radius_m: float = 5000.0
+
+
+@dataclass
+class Sky:
+    name: str = "sky"
+    seed: int = 0
+    time_s: float = 0.0
+    domain: Domain = field(default_factory=Domain)
+    genres: list = field(default_factory=list)
+    sun: Sun = field(default_factory=Sun)
+    wind: Wind = field(default_factory=Wind)
+    terrain: Terrain = field(default_factory=Terrain)
+    memory_budget_gb: float = 8.0
+    source: Path = None             # the file it came from, if any
+
+    def layer(self, genre):
+        for g in self.genres:
+            if g.genre == genre:
+                return g
+        raise KeyError(genre)
+
+
+# ------------------------------------------------------------------ reading
+
+class _Table:
+    """Typed access to one TOML table that remembers which keys were read."""
+
+    def __init__(self, table, where, base_dir):
+        if not isinstance(table, dict):
+            raise SkyFileError(f"{where}: must be a table, got {table!r}")
+        self.table, self.where, self.base_dir, self.used = table, where, base_dir, set()
+
+    def _name(self, key):
+        return f"{self.where}.{key}" if self.where else key
+
+    def _get(self, key, default):
+        self.used.add(key)
+        return self.table.get(key, default)
+
+    def has(self, key):
+        return key in self.table
+
+    def number(self, key, default, lo=-math.inf, hi=math.inf, integer=False, open_lo=False):
+        v = self._get(key, default)
+        what = "a whole number" if integer else "a number"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+            raise SkyFileError(f"{self._name(key)}: must be {what}, got {v!r}")
+        if not math.isfinite(v) or v < lo or v > hi or (open_lo and v == lo):
+            low = f"above {lo:g}" if open_lo else f"at least {lo:g}"
+            bounds = f"{low}" + (f" and at most {hi:g}" if hi != math.inf else "")
+            raise SkyFileError(f"{self._name(key)}: must be {bounds}, got {v!r}")
+        return int(v) if integer else float(v)
+
+    def pair(self, key, default, lo=-math.inf, hi=math.inf, increasing=False):
+        v = self._get(key, default)
+        if not (isinstance(v, (list, tuple)) and len(v) == 2
+                and all(isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in v)):
+            raise SkyFileError(f"{self._name(key)}: must be two numbers [a, b], got {v!r}")
+        if any(e < lo or e > hi for e in v):
+            raise SkyFileError(f"{self._name(key)}: values must be from {lo:g} to {hi:g}, got {v!r}")
+        if increasing and not v[0] < v[1]:
+            raise SkyFileError(f"{self._name(key)}: the first value must be below the second, got {v!r}")
+        return (float(v[0]), float(v[1]))
+
+    def string(self, key, default, choices=None):
+        v = self._get(key, default)
+        if not isinstance(v, str):
+            raise SkyFileError(f"{self._name(key)}: must be a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise SkyFileError(f"{self._name(key)}: must be one of {', '.join(repr(c) for c in choices)}, got {v!r}")
+        return v
+
+    def file(self, key):
+        v = self.string(key, None) if self.has(key) else None
+        if v is None:
+            raise SkyFileError(f"{self._name(key)}: a file path is required")
+        path = (self.base_dir / v).resolve()
+        if not path.is_file():
+            raise SkyFileError(f"{self._name(key)}: file not found: {path}")
+        return path
+
+    def sub(self, key):
+        self.used.add(key)
+        return _Table(self.table.get(key, {}), self._name(key), self.base_dir)
+
+    def done(self, allowed_extra=()):
+        unknown = sorted(set(self.table) - self.used - set(allowed_extra))
+        if unknown:
+            known = sorted(self.used | set(allowed_extra))
+            raise SkyFileError(f"{self._name(unknown[0])}: unknown key (allowed here: {', '.join(known)})")
+
+
+def load(path):
+    """Read and validate a sky file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise SkyFileError(f"sky file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SkyFileError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        sky = from_dict(data, base_dir=path.resolve().parent)
+    except SkyFileError as exc:
+        raise SkyFileError(f"{path}: {exc}") from None
+    sky.source = path.resolve()
+    return sky
+
+
+def from_dict(data, base_dir=Path(".")):
+    root = _Table(data, "", Path(base_dir))
+    sky = Sky(
+        name=root.string("name", "sky"),
+        seed=root.number("seed", 0, 0, 2**31 - 1, integer=True),
+        time_s=root.number("time_s", 0.0),
+    )
+    sky.domain = _domain(root.sub("domain"))
+    sky.sun = _sun(root.sub("sun"))
+    sky.wind = _wind(root.sub("wind"))
+    sky.terrain = _terrain(root.sub("terrain"))
+    bake = root.sub("bake")
+    sky.memory_budget_gb = bake.number("memory_budget_gb", 8.0, 0.0, open_lo=True)
+    bake.done()
+    genres_table = root.sub("genres")
+    for name in genres_table.table:
+        sky.genres.append(_genre(genres_table.sub(name), name))
+    genres_table.done()
+    root.done()
+    return sky
+
+
+def _domain(t):
+    d = Domain(
+        x=t.pair("x", [-5000.0, 5000.0], -1e7, 1e7, increasing=True),
+        y=t.pair("y", [-5000.0, 5000.0], -1e7, 1e7, increasing=True),
+        z=t.pair("z", [0.0, 4000.0], -1000.0, 30000.0, increasing=True),
+        voxel_size=t.number("voxel_size", 50.0, 0.5, 10000.0),
+    )
+    t.done()
+    return d
+
+
+def _sun(t):
+    s = Sun(
+        elevation_deg=t.number("elevation_deg", 35.0, -90.0, 90.0),
+        azimuth_deg=t.number("azimuth_deg", 135.0, -360.0, 360.0),
+        irradiance=t.number("irradiance", 1.0, 0.0),
+    )
+    t.done()
+    return s
+
+
+def _wind(t):
+    w = Wind(velocity=t.pair("velocity", [0.0, 0.0], -200.0, 200.0),
+             upper_velocity=t.pair("upper_velocity", [0.0, 0.0], -200.0, 200.0))
+    t.done()
+    return w
+
+
+def _terrain(t):
+    source = t.string("source", "none", ("none", "image"))
+    terrain = Terrain(source=source,
+                      height_range=t.pair("height_range", [0.0, 1000.0], -11000.0, 9000.0),
+                      filter_radius_m=t.number("filter_radius_m", 5000.0, 0.0))
+    if source == "image":
+        terrain.image = t.file("image")
+    t.done()
+    return terrain
+
+
+def _genre(t, name):
+    if name not in genre_table.GENRE_SPECIES:
+        raise SkyFileError(f"{t.where}: unknown genre (allowed: {', '.join(genre_table.GENRE_SPECIES)})")
+    modelled = genre_table.modelled_genres()
+    if name not in modelled:
+        raise SkyFileError(f"{t.where}: this version has no model for {name!r} yet "
+                           f"(modelled: {', '.join(sorted(modelled))})")
+    species_names = tuple(modelled[name].species)
+    species = t.string("species", modelled[name].default_species, species_names)
+    params = genre_table.defaults(name, species)
+    for spec in genre_table.parameter_specs():
+        if t.has(spec.name):
+            t.used.add(spec.name)
+            try:
+                params[spec.name] = spec.check(t.table[spec.name], f"{t.where}.{spec.name}")
+            except ValueError as exc:
+                raise SkyFileError(str(exc)) from None
+    layer = GenreLayer(genre=name, species=species, coverage=_coverage(t), params=params,
+                       density=t.number("density", 1.0, 0.0, 1000.0))
+    t.done()
+    return layer
+
+
+def _coverage(t):
+    if isinstance(t.table.get("coverage"), (int, float)) and not isinstance(t.table.get("coverage"), bool):
+        return Coverage(source="constant", value=t.number("coverage", 1.0, 0.0, 1.0))
+    c = t.sub("coverage")
+    source = c.string("source", "constant", ("constant", "image", "procedural"))
+    cov = Coverage(source=source)
+    if source == "constant":
+        cov.value = c.number("value", 1.0, 0.0, 1.0)
+    elif source == "image":
+        cov.image = c.file("image")
+        cov.channel = c.number("channel", 0, 0, 3, integer=True)
+    else:
+        cov.scale_m = c.number("scale_m", 10000.0, 1.0)
+        cov.amount = c.number("amount", 0.5, 0.0, 1.0)
+        cov.softness = c.number("softness", 0.1, 0.0, 1.0)
+    c.done()
+    return cov

@@ -1,0 +1,20 @@
+"""Terrain elevation e(x, y) under the domain, low-pass filtered as the clouds follow it."""
+import numpy as np
+
+from . import maps
+
+
+def filtered_elevation(terrain, domain):
+    """Filtered terrain elevation (m) at voxel columns, shape (nx, ny); zeros when there is no terrain.
+
+    The filter is a Gaussian whose standard deviation is ``filter_radius_m``,
+    so clouds follow the terrain's general contour, not its detail."""
+    nx, ny, _ = domain.shape()
+    if terrain.source == "none":
+        return np.zeros((nx, ny))
+    img = maps.read_image(terrain.image)
+    if not np.isfinite(img).all():
+        raise ValueError(f"terrain image {terrain.image} contains NaN or Inf")
+    lo, hi = terrain.height_range
+    heights = maps.sample_over_domain(lo + (hi - lo) * img, domain)
+    return maps.gaussian_filter(heights, terrain.filter_radius_m / domain.voxel_size)

@@ -1,0 +1,92 @@
+#!/usr/bin/env python3.11
+"""Project set-up and tasks.  Every command creates or reuses the virtual environment in .venv/.
+
+    python3.11 dev.py run      bake and render the bundled example sky headless (out/quickstart.vdb, .png)
+    python3.11 dev.py test     run the test suite
+    python3.11 dev.py build    build the installable extension zip into dist/ (downloads the bundled wheels)
+    python3.11 dev.py bench    run the bake benchmark (benchmarks/bake.py)
+"""
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+PYTHON = VENV / "bin" / "python"
+REQUIREMENTS = ROOT / "requirements.txt"
+STAMP = VENV / ".requirements.sha256"
+WHEELS = ROOT / "wheels"
+
+
+def ensure_venv():
+    if sys.version_info[:2] != (3, 11):
+        sys.exit(f"dev.py needs Python 3.11 (bpy 5.0.1 is built for it), this is {sys.version.split()[0]}")
+    if not PYTHON.exists():
+        print("creating .venv", flush=True)
+        venv.create(VENV, with_pip=True)
+    want = hashlib.sha256(REQUIREMENTS.read_bytes()).hexdigest()
+    if not STAMP.exists() or STAMP.read_text().strip() != want:
+        print("installing requirements into .venv (bpy is about 370 MB the first time)", flush=True)
+        subprocess.run([PYTHON, "-m", "pip", "install", "--disable-pip-version-check", "-q", "-r", REQUIREMENTS],
+                       check=True)
+        STAMP.write_text(want)
+
+
+def run_python(*args):
+    return subprocess.run([PYTHON, *map(str, args)], cwd=ROOT).returncode
+
+
+def manifest_wheels():
+    import tomllib
+    with open(ROOT / "blender_manifest.toml", "rb") as f:
+        return [ROOT / w for w in tomllib.load(f)["wheels"]]
+
+
+def fetch_wheels():
+    """Download the wheels the manifest lists (linux-x64, CPython 3.11) unless they are already there."""
+    missing = [w for w in manifest_wheels() if not w.exists()]
+    if not missing:
+        return
+    specs = [w.name.split("-")[0] + "==" + w.name.split("-")[1] for w in missing]
+    subprocess.run([PYTHON, "-m", "pip", "download", "--disable-pip-version-check", "-q", "--no-deps",
+                    "--only-binary=:all:", "--platform", "manylinux_2_28_x86_64", "--python-version", "3.11",
+                    "-d", WHEELS, *specs], check=True)
+
+
+def blender_ext():
+    out = subprocess.run([PYTHON, "-c", "import bpy, os; print(os.path.dirname(bpy.__file__))"],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    return Path(out) / "5.0" / "scripts" / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
+
+
+def build(out_dir=ROOT / "dist"):
+    fetch_wheels()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tool = blender_ext()
+    subprocess.run([PYTHON, tool, "validate", ROOT], check=True)
+    subprocess.run([PYTHON, tool, "build", "--source-dir", ROOT, "--output-dir", out_dir], check=True)
+    return out_dir
+
+
+def main(argv):
+    command = argv[0] if argv else ""
+    if command not in ("run", "test", "build", "bench"):
+        sys.exit(__doc__)
+    ensure_venv()
+    os.chdir(ROOT)
+    if command == "run":
+        return run_python("examples/bake_and_render.py", "examples/quickstart.toml", "out")
+    if command == "test":
+        return run_python("-m", "pytest", "-q", "tests", *argv[1:])
+    if command == "build":
+        build()
+        return 0
+    return run_python("benchmarks/bake.py", *argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

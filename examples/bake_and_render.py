@@ -1,0 +1,96 @@
+"""Headless: enable the extension, load a sky file, bake it, render a preview with Cycles.
+
+    .venv/bin/python examples/bake_and_render.py examples/quickstart.toml out
+
+writes out/<name>.vdb and out/<name>.png.  Works the same under a Blender binary:
+``blender -b --python examples/bake_and_render.py -- SKY.toml OUTDIR``.
+"""
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+# Isolate Blender's preferences and extensions from the user's before bpy starts.
+os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="multigenre-user-"))
+
+import bpy  # noqa: E402
+from mathutils import Vector  # noqa: E402
+
+
+def enable_extension():
+    """Link this checkout into a local extensions repository and enable it."""
+    repo_dir = Path(os.environ["BLENDER_USER_RESOURCES"]) / "dev_extensions"
+    repo_dir.mkdir(parents=True, exist_ok=True)
+    link = repo_dir / "multigenre_clouds"
+    if not link.exists():
+        link.symlink_to(REPO, target_is_directory=True)
+    if "dev" not in {r.module for r in bpy.context.preferences.extensions.repos}:
+        bpy.context.preferences.extensions.repos.new(name="dev", module="dev", custom_directory=str(repo_dir),
+                                                     source="USER")
+    bpy.ops.preferences.addon_enable(module="bl_ext.dev.multigenre_clouds")
+
+
+def sun_vector(elevation_deg, azimuth_deg):
+    el, az = math.radians(elevation_deg), math.radians(azimuth_deg)
+    return Vector((math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)))
+
+
+def setup_render(scene, width, height, samples):
+    settings = scene.multigenre_sky
+    (x0, x1), (y0, y1), (z0, z1) = settings.x_range, settings.y_range, settings.z_range
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 4.0
+    sun.data.angle = math.radians(0.53)
+    toward_sun = sun_vector(settings.sun_elevation, settings.sun_azimuth)
+    sun.rotation_euler = (-toward_sun).to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(sun)
+
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    cam.data.lens = 24.0
+    cam.data.clip_end = 1.0e6
+    cam.location = ((x0 + x1) / 2, y0 - 0.45 * (y1 - y0), z0 + 0.35 * (z1 - z0))
+    target = Vector(((x0 + x1) / 2, (y0 + y1) / 2, z0 + 0.3 * (z1 - z0)))
+    cam.rotation_euler = (target - cam.location).to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+
+    world = bpy.data.worlds.new("Sky")
+    bg = world.node_tree.nodes["Background"]
+    bg.inputs["Color"].default_value = (0.25, 0.45, 0.9, 1.0)
+    bg.inputs["Strength"].default_value = 0.6
+    scene.world = world
+
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = samples
+    scene.cycles.volume_bounces = 2
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    scene.render.image_settings.file_format = "PNG"
+
+
+def main(argv):
+    if len(argv) != 2:
+        sys.exit("usage: bake_and_render.py SKY.toml OUTDIR")
+    sky_file, out_dir = Path(argv[0]).resolve(), Path(argv[1]).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    enable_extension()
+    scene = bpy.context.scene
+    if bpy.ops.multigenre.load_sky(filepath=str(sky_file)) != {"FINISHED"}:
+        sys.exit(f"could not load {sky_file}")
+    vdb_path = out_dir / f"{sky_file.stem}.vdb"
+    scene.multigenre_sky.output_path = str(vdb_path)
+    if bpy.ops.multigenre.bake() != {"FINISHED"}:
+        sys.exit("bake failed")
+    setup_render(scene, width=480, height=270, samples=16)
+    png = out_dir / f"{sky_file.stem}.png"
+    scene.render.filepath = str(png)
+    bpy.ops.render.render(write_still=True)
+    print(f"wrote {vdb_path}\nwrote {png}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:])

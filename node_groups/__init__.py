@@ -1,0 +1,1 @@
+"""Builders of the add-on's node trees (the diffable source of truth for what artists get)."""

@@ -1,0 +1,56 @@
+"""The "Multigenre Cloud" volume material for Cycles.
+
+The VDB's ``density`` grid holds sigma in 1/m.  Cycles integrates density per
+Blender unit, so the material multiplies it by the metres in one unit
+(``scene.unit_settings.scale_length``, kept live by a driver); the volume
+object is scaled by the inverse, so the optical depth is the same whatever
+the scene's unit scale.
+"""
+import bpy
+
+MATERIAL_NAME = "Multigenre Cloud"
+METRES_PER_UNIT_NODE = "Metres per unit"
+
+
+def _drive_unit_scale(target, path, expression, scene, index=-1):
+    fcurve = target.driver_add(path, index)
+    driver = fcurve.driver
+    driver.type = "SCRIPTED"
+    var = driver.variables.new()
+    var.name = "s"
+    var.type = "SINGLE_PROP"
+    var.targets[0].id_type = "SCENE"
+    var.targets[0].id = scene
+    var.targets[0].data_path = "unit_settings.scale_length"
+    driver.expression = expression
+    return fcurve
+
+
+def build(scene):
+    """Create (or return) the cloud material for ``scene``."""
+    mat = bpy.data.materials.get(MATERIAL_NAME)
+    if mat is not None:
+        return mat
+    mat = bpy.data.materials.new(MATERIAL_NAME)
+    tree = mat.node_tree
+    tree.nodes.clear()
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    vol = tree.nodes.new("ShaderNodeVolumePrincipled")
+    vol.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    vol.inputs["Absorption Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    vol.inputs["Anisotropy"].default_value = 0.8
+    vol.inputs["Density Attribute"].default_value = "density"
+    scale = tree.nodes.new("ShaderNodeValue")
+    scale.name = scale.label = METRES_PER_UNIT_NODE
+    scale.outputs[0].default_value = scene.unit_settings.scale_length
+    _drive_unit_scale(scale.outputs[0], "default_value", "s", scene)
+    tree.links.new(scale.outputs[0], vol.inputs["Density"])
+    tree.links.new(vol.outputs["Volume"], out.inputs["Volume"])
+    scale.location, vol.location, out.location = (-300, 0), (0, 0), (300, 0)
+    return mat
+
+
+def drive_object_scale(obj, scene):
+    """Scale a volume object written in metres into scene units, following the unit scale."""
+    for axis in range(3):
+        _drive_unit_scale(obj, "scale", "1 / s", scene, axis)
