@@ -68,7 +68,8 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
         "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0)),
         "genres": CollectionProperty(type=MULTIGENRE_PG_genre),
         "active_genre": IntProperty(name="Active Genre", default=0),
-        "output_path": StringProperty(name="Output", subtype="FILE_PATH", default="//clouds/sky.vdb"),
+        "output_path": StringProperty(name="Output", subtype="FILE_PATH", default="//clouds/sky.vdb",
+                                      options={"PATH_SUPPORTS_BLEND_RELATIVE"}),
         "memory_budget_gb": FloatProperty(name="Memory Budget (GiB)", min=0.01, default=8.0),
         "volume_object": PointerProperty(name="Volume", type=bpy.types.Object),
     }

@@ -8,7 +8,8 @@ For a genre with parameters from ``genre_parameters.toml``, at p = (x, y, z):
     h  = (z' - b) / H,   outside [0, 1] the density is 0
     g  = smoothstep(0, bottom_fade, h) * (1 - smoothstep(1 - top_fade, 1, h))
     phi = (1 - shape_worley) * fBm_Perlin(q) + shape_worley * T_Worley(q)
-          with q = (x / shape_scale_xy, y / shape_scale_xy, z / shape_scale_z)
+          with q = (x / shape_scale_xy, y / shape_scale_xy, z / shape_scale_z),
+          then phi = clamp(0.5 + 2 (phi - 0.5), 0, 1)
     s  = (phi * g - (1 - fill)) / fill                      the low-frequency shape
     e  = erosion_strength * ((1 - erosion_worley) * fBm_Perlin(r) + erosion_worley * (1 - T_Worley(r)))
           with r = p / erosion_scale, octaves of rising frequency
@@ -42,6 +43,8 @@ _ORDER = ("base_m", "thickness_m", "base_jitter_m", "top_jitter", "jitter_scale_
 assert genres.parameter_names() == _ORDER, "layer.py indices disagree with genre_parameters.toml"
 
 LACUNARITY_PERLIN, GAIN_PERLIN = 2.0, 0.5
+# Octave sums normalised to [0, 1] gather around 0.5; the shape is spread over [0, 1] by this contrast.
+SHAPE_CONTRAST = 2.0
 LACUNARITY_WORLEY, PERSISTENCE_WORLEY = 3.0, 0.33
 
 
@@ -95,6 +98,7 @@ def density(x, y, z, h, prm, off):
     sz = z / prm[SHAPE_Z]
     phi = _mix_noise(sx, sy, sz, np.int64(prm[SHAPE_OCTAVES]), prm[SHAPE_WORLEY],
                      off[STREAM_SHAPE_PERLIN], off[STREAM_SHAPE_WORLEY], False)
+    phi = min(1.0, max(0.0, 0.5 + SHAPE_CONTRAST * (phi - 0.5)))
     s = (phi * g - (1.0 - prm[FILL])) / prm[FILL]
     if s <= 0.0:
         return 0.0

@@ -1,0 +1,82 @@
+"""The add-on inside Blender: scene settings, the bake operator, the Volume object and its material."""
+import numpy as np
+import pytest
+
+from conftest import REPO
+
+
+def _setup(scene, tmp_path):
+    s = scene.multigenre_sky
+    s.x_range, s.y_range, s.z_range, s.voxel_size = (-800, 800), (-800, 800), (0, 2000), 50.0
+    s.genres.clear()
+    s.output_path = str(tmp_path / "sky.vdb")
+    return s
+
+
+def test_load_sky_fills_the_scene(blender, empty_scene):
+    assert blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "quickstart.toml")) == {"FINISHED"}
+    s = empty_scene.multigenre_sky
+    assert s.seed == 7 and tuple(s.x_range) == (-6000.0, 6000.0)
+    assert [g.genre for g in s.genres] == ["cumulus", "stratus"]
+    assert s.genres[0].species == "mediocris" and s.genres[1].coverage_source == "PROCEDURAL"
+
+
+def test_bake_operator_creates_a_volume_with_a_relative_path(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    blender.ops.multigenre.add_genre(genre="stratus")
+    assert s.genres[0].base_m == pytest.approx(400.0)   # defaults from genres.toml
+    blender.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    s.output_path = "//clouds/sky.vdb"
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    obj = s.volume_object
+    assert obj is not None and obj.type == "VOLUME"
+    assert obj.data.filepath == "//clouds/sky.vdb"
+    assert (tmp_path / "clouds" / "sky.vdb").exists()
+    assert {g.name for g in obj.data.grids} == {"density", "mu"}
+    assert obj.data.materials[0].name == "Multigenre Cloud"
+    # A second bake updates the same object.
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    assert len([o for o in blender.data.objects if o.type == "VOLUME"]) == 1
+
+
+def test_painted_image_coverage_reaches_the_bake(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    blender.ops.multigenre.add_genre(genre="stratus")
+    img = blender.data.images.new("cov", 16, 16, float_buffer=True, is_data=True)
+    px = np.zeros((16, 16, 4), np.float32)
+    px[:, 8:, 0] = 1.0          # paint the east half (+x)
+    img.pixels.foreach_set(px.ravel())
+    s.genres[0].coverage_source, s.genres[0].coverage_image = "IMAGE", img
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    from addon.core import vdb
+    grids, _ = vdb.read_dense(tmp_path / "sky.vdb", (32, 32, 40))
+    columns = grids["density"].max(axis=2)
+    assert columns[17:].max() > 0 and columns[:15].max() == 0
+
+
+def test_bad_settings_are_reported_not_raised(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    blender.ops.multigenre.add_genre(genre="cumulus")
+    s.genres[0].coverage_source = "IMAGE"          # but no image set
+    with pytest.raises(RuntimeError, match="no image is set"):
+        blender.ops.multigenre.bake()
+    assert not (tmp_path / "sky.vdb").exists()
+
+
+def test_optical_depth_does_not_depend_on_the_unit_scale(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    blender.ops.multigenre.add_genre(genre="stratus")
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    obj = s.volume_object
+    node = obj.data.materials[0].node_tree.nodes["Metres per unit"]
+    for metres_per_unit in (1.0, 1000.0, 0.3048):
+        empty_scene.unit_settings.scale_length = metres_per_unit
+        depsgraph = blender.context.evaluated_depsgraph_get()
+        depsgraph.update()
+        scale = obj.evaluated_get(depsgraph).matrix_world.to_scale()
+        density_per_unit = node.outputs[0].default_value
+        # A path of L metres spans L * scale units, each with sigma * metres_per_unit extinction.
+        assert scale.x == pytest.approx(1.0 / metres_per_unit)
+        assert density_per_unit == pytest.approx(metres_per_unit)
+        assert scale.x * density_per_unit == pytest.approx(1.0)
+    empty_scene.unit_settings.scale_length = 1.0

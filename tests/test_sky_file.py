@@ -1,0 +1,78 @@
+"""Sky files: the example loads; bad input is rejected with a message that names the field."""
+import pytest
+
+from addon.core import sky
+
+EXAMPLES = sky.Path(__file__).resolve().parent.parent / "examples"
+
+
+def test_quickstart_loads():
+    s = sky.load(EXAMPLES / "quickstart.toml")
+    assert s.seed == 7
+    assert {g.genre for g in s.genres} == {"cumulus", "stratus"}
+    assert s.layer("cumulus").species == "mediocris"
+    assert s.domain.shape() == (240, 240, 70)
+    assert s.layer("stratus").coverage.source == "procedural"
+
+
+def test_overrides_replace_defaults_and_keep_the_rest():
+    s = sky.from_dict({"genres": {"stratus": {"base_m": 250.0, "coverage": 0.4}}})
+    layer = s.layer("stratus")
+    assert layer.params["base_m"] == 250.0
+    assert layer.params["thickness_m"] == sky.genre_table.defaults("stratus")["thickness_m"]
+    assert layer.coverage.value == 0.4
+
+
+def _error(data, tmp_path=None):
+    with pytest.raises(sky.SkyFileError) as info:
+        sky.from_dict(data, base_dir=tmp_path or sky.Path("."))
+    return str(info.value)
+
+
+@pytest.mark.parametrize("data, field, hint", [
+    ({"colour": 1}, "colour", "unknown key"),
+    ({"domain": {"voxel": 5}}, "domain.voxel", "allowed here"),
+    ({"seed": "seven"}, "seed", "whole number"),
+    ({"seed": -1}, "seed", "at least 0"),
+    ({"domain": {"voxel_size": 0.0}}, "domain.voxel_size", "at least 0.5"),
+    ({"domain": {"x": [5, -5]}}, "domain.x", "below the second"),
+    ({"domain": {"z": [0, "high"]}}, "domain.z", "two numbers"),
+    ({"sun": {"elevation_deg": 120}}, "sun.elevation_deg", "at most 90"),
+    ({"genres": {"cumulonimbu": {}}}, "genres.cumulonimbu", "unknown genre"),
+    ({"genres": {"cumulus": {"species": "giganticus"}}}, "genres.cumulus.species", "'mediocris'"),
+    ({"genres": {"cumulus": {"sigma": -1.0}}}, "genres.cumulus.sigma", "from 0 to 10"),
+    ({"genres": {"cumulus": {"shape_octaves": 2.5}}}, "genres.cumulus.shape_octaves", "whole number"),
+    ({"genres": {"cumulus": {"coverage": 1.5}}}, "genres.cumulus.coverage", "at most 1"),
+    ({"genres": {"cumulus": {"coverage": {"source": "paint"}}}}, "genres.cumulus.coverage.source", "'image'"),
+    ({"genres": {"stratus": {"coverage": {"source": "image"}}}}, "genres.stratus.coverage.image", "required"),
+    ({"bake": {"memory_budget_gb": 0}}, "bake.memory_budget_gb", "above 0"),
+    ({"terrain": {"source": "mesh"}}, "terrain.source", "'image'"),
+])
+def test_bad_values_name_the_field(data, field, hint):
+    message = _error(data)
+    assert message.startswith(field + ":"), message
+    assert hint in message
+
+
+def test_missing_files_are_reported(tmp_path):
+    message = _error({"genres": {"cumulus": {"coverage": {"source": "image", "image": "nope.png"}}}}, tmp_path)
+    assert "genres.cumulus.coverage.image" in message and "file not found" in message
+    message = _error({"terrain": {"source": "image", "image": "dem.exr"}}, tmp_path)
+    assert "terrain.image" in message and "file not found" in message
+
+
+def test_unmodelled_genre_is_a_clear_error():
+    message = _error({"genres": {"cirrus": {}}})
+    assert "genres.cirrus" in message and "no model" in message
+
+
+def test_file_errors_name_the_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("seed = [")
+    with pytest.raises(sky.SkyFileError, match="not valid TOML"):
+        sky.load(bad)
+    with pytest.raises(sky.SkyFileError, match="not found"):
+        sky.load(tmp_path / "absent.toml")
+    bad.write_text("[domain]\nvoxel_size = -3\n")
+    with pytest.raises(sky.SkyFileError, match=r"bad.toml: domain.voxel_size"):
+        sky.load(bad)
