@@ -57,9 +57,11 @@ def fetch_wheels():
 
 
 def blender_ext():
-    out = subprocess.run([PYTHON, "-c", "import bpy, os; print(os.path.dirname(bpy.__file__))"],
-                         capture_output=True, text=True, check=True).stdout.strip()
-    return Path(out) / "5.0" / "scripts" / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
+    """Blender's extension validator and builder, shipped inside the bpy wheel (runs under plain Python)."""
+    found = sorted(VENV.glob("lib/python3.11/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
+    if not found:
+        sys.exit("blender_ext.py not found in .venv's bpy")
+    return found[-1]
 
 
 def build(out_dir=ROOT / "dist"):

@@ -177,7 +177,7 @@ def plan(sky):
 
 
 def dense_plan(sky):
-    """The same plan without brick culling: every brick evaluates every genre (for tests and benchmarks)."""
+    """The same plan without culling: every brick evaluates every genre at every voxel (tests, benchmarks)."""
     p = plan(sky)
     nbx, nby, nbz = (-(-n // BRICK) for n in p.shape)
     grid = np.stack(np.meshgrid(np.arange(nbx), np.arange(nby), np.arange(nbz), indexing="ij"), -1).reshape(-1, 3)
@@ -188,7 +188,7 @@ def dense_plan(sky):
 
 def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024):
     """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
-    ``should_cancel()`` returning True raises BakeCancelled."""
+    ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off."""
     t0 = time.perf_counter()
     p = dense_plan(sky) if dense else plan(sky)
     _check_budget(sky, p.memory_bytes)
@@ -206,7 +206,8 @@ def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024)
         sig = np.empty((stop - start, BRICK, BRICK, BRICK), np.float32)
         mu = np.empty_like(sig)
         layer.evaluate_bricks(o, np.ascontiguousarray(p.masks[start:stop]), p.params, p.offsets, p.coverage,
-                              p.zoff, dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu)
+                              p.zoff, dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu,
+                              not dense)
         nonempty = sig.reshape(len(sig), -1).max(axis=1) > 0
         keep_o.append(o[nonempty])
         keep_s.append(sig[nonempty])

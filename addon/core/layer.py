@@ -113,13 +113,14 @@ def density(x, y, z, h, prm, off):
 
 @njit(parallel=True, cache=True)
 def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0, h, nx, ny, nz,
-                    out_sigma, out_mu):
+                    out_sigma, out_mu, skip_columns=True):
     """Evaluate sigma and mu on bricks of 8^3 voxels.
 
     origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which
     genres to evaluate in each brick; params (G, P); offsets (G, streams,
     octaves, 3); coverage and zoff (G, nx, ny).  Voxel (i, j, k) has its centre
-    at (x0 + (i + 0.5) h, ...).  Voxels outside the domain stay 0."""
+    at (x0 + (i + 0.5) h, ...).  Voxels outside the domain stay 0.  With
+    ``skip_columns`` off, every voxel is evaluated (the dense reference)."""
     n_genres = params.shape[0]
     for b in prange(origins.shape[0]):
         sig = out_sigma[b]
@@ -144,11 +145,11 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0,
                     if iy >= ny:
                         break
                     c = coverage[g, ix, iy]
-                    if c <= 0.0:
+                    if skip_columns and c <= 0.0:
                         continue
                     y = y0 + (iy + 0.5) * h
                     base, thickness = column_bounds(x, y, zoff[g, ix, iy], prm, off)
-                    if base > z_hi or base + thickness < z_lo:
+                    if skip_columns and (base > z_hi or base + thickness < z_lo):
                         continue
                     for k in range(BRICK):
                         iz = oz + k
@@ -157,7 +158,7 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0,
                         z = z0 + (iz + 0.5) * h
                         rel = (z - base) / thickness
                         d = density(x, y, z, rel, prm, off)
-                        if d > 0.0:
+                        if d > 0.0 and c > 0.0:
                             s = c * prm[SIGMA] * d
                             sig[i, j, k] += s
                             smu[i, j, k] += s * (prm[MU_BOTTOM] + (prm[MU_TOP] - prm[MU_BOTTOM]) * rel)
