@@ -37,7 +37,8 @@ def sun_vector(elevation_deg, azimuth_deg):
     return Vector((math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)))
 
 
-def setup_render(scene, width, height, samples):
+def setup_render(scene, width, height, samples, camera=None, target=None):
+    """Sun from the sky settings, a camera (default: south of the domain looking north), a blue world, Cycles."""
     settings = scene.multigenre_sky
     (x0, x1), (y0, y1), (z0, z1) = settings.x_range, settings.y_range, settings.z_range
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
@@ -50,8 +51,8 @@ def setup_render(scene, width, height, samples):
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     cam.data.lens = 24.0
     cam.data.clip_end = 1.0e6
-    cam.location = ((x0 + x1) / 2, y0 - 0.45 * (y1 - y0), z0 + 0.35 * (z1 - z0))
-    target = Vector(((x0 + x1) / 2, (y0 + y1) / 2, z0 + 0.3 * (z1 - z0)))
+    cam.location = camera or ((x0 + x1) / 2, y0 - 0.45 * (y1 - y0), z0 + 0.35 * (z1 - z0))
+    target = Vector(target or ((x0 + x1) / 2, (y0 + y1) / 2, z0 + 0.3 * (z1 - z0)))
     cam.rotation_euler = (target - cam.location).to_track_quat("-Z", "Y").to_euler()
     scene.collection.objects.link(cam)
     scene.camera = cam

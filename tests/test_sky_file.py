@@ -61,9 +61,24 @@ def test_missing_files_are_reported(tmp_path):
     assert "terrain.image" in message and "file not found" in message
 
 
-def test_unmodelled_genre_is_a_clear_error():
-    message = _error({"genres": {"cirrus": {}}})
-    assert "genres.cirrus" in message and "no model" in message
+def test_species_can_be_named_in_the_key():
+    s = sky.from_dict({"genres": {"cumulus_humilis": {}, "cumulus_congestus": {"coverage": 0.2}}})
+    assert [(g.genre, g.species) for g in s.genres] == [("cumulus", "humilis"), ("cumulus", "congestus")]
+    assert s.layer("cumulus_congestus").params["thickness_m"] > s.layer("cumulus_humilis").params["thickness_m"]
+    assert s.genres[0].number != s.genres[1].number
+    assert "cumulus_giganticus" in _error({"genres": {"cumulus_giganticus": {}}})
+
+
+@pytest.mark.parametrize("override, hint", [
+    ({"waist_radius_m": 3600.0}, "larger than waist_radius_m"),
+    ({"waist_m": 500.0}, "strictly between"),
+    ({"waist_m": 12000.0}, "strictly between"),
+    ({"top_m": 850.0}, "at least 100 m above"),
+    ({"cells": [[0, "a"]]}, "[x, y] pairs"),
+])
+def test_degenerate_cumulonimbus_is_rejected(override, hint):
+    message = _error({"genres": {"cumulonimbus": override}})
+    assert message.startswith("genres.cumulonimbus") and hint in message
 
 
 def test_file_errors_name_the_file(tmp_path):

@@ -29,6 +29,7 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
         col.prop(s, "sun_elevation")
         col.prop(s, "sun_azimuth")
         col.prop(s, "wind")
+        col.prop(s, "upper_wind")
         row = layout.row()
         row.template_list("MULTIGENRE_UL_genres", "", s, "genres", s, "active_genre", rows=3)
         ops = row.column(align=True)
@@ -53,9 +54,9 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
             box.prop(g, "coverage_amount")
             box.prop(g, "coverage_scale")
         box.prop(g, "density")
-        for name in ("base_m", "thickness_m", "sigma", "fill", "shape_scale_xy_m", "erosion_strength",
-                     "terrain_follow"):
-            box.prop(g, name)
+        col = box.column(align=True)
+        for name in g.parameter_names():
+            col.prop(g, name)
 
 
 classes = (MULTIGENRE_UL_genres, MULTIGENRE_PT_sky)

@@ -1,6 +1,6 @@
 """Sky settings stored on the scene (``scene.multigenre_sky``), mirroring ``core.sky``.
 
-A genre's layer parameters are generated from ``genre_parameters.toml`` so
+A genre's parameters are generated from ``addon/data/*_parameters.toml`` so
 their bounds and tooltips are the sky file's."""
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty,
@@ -19,9 +19,14 @@ def _species_items(self, context):
     return [(s or "NONE", s.capitalize() or "-", "") for s in names]
 
 
-def _layer_parameter_annotations():
+def _genre_parameter_annotations():
+    """One property per parameter of either kind (shared names have the same bounds in both files)."""
     out = {}
-    for spec in genre_table.parameter_specs():
+    specs = {}
+    for kind in genre_table.KINDS:
+        for spec in genre_table.parameter_specs(kind):
+            specs.setdefault(spec.name, spec)
+    for spec in specs.values():
         label = spec.name.replace("_m", " (m)").replace("_", " ").strip().capitalize()
         if spec.integer:
             out[spec.name] = IntProperty(name=label, description=spec.doc, min=int(spec.min), max=int(spec.max),
@@ -30,6 +35,10 @@ def _layer_parameter_annotations():
             out[spec.name] = FloatProperty(name=label, description=spec.doc, min=spec.min, max=spec.max,
                                            default=spec.min)
     return out
+
+
+class MULTIGENRE_PG_cell(bpy.types.PropertyGroup):
+    location: FloatVectorProperty(name="Location (m)", size=2, description="x and y of a cumulonimbus cell's axis")
 
 
 class MULTIGENRE_PG_genre(bpy.types.PropertyGroup):
@@ -47,8 +56,17 @@ class MULTIGENRE_PG_genre(bpy.types.PropertyGroup):
         "coverage_scale": FloatProperty(name="Scale (m)", min=1.0, default=10000.0),
         "density": FloatProperty(name="Density", description="Multiplier on sigma", min=0.0, max=1000.0,
                                  default=1.0),
-        **_layer_parameter_annotations(),
+        "cells": CollectionProperty(type=MULTIGENRE_PG_cell),
+        **_genre_parameter_annotations(),
     }
+
+    @property
+    def key(self):
+        """The sky-file key: the genre, with its species when it has one."""
+        return self.genre if self.species == "NONE" else f"{self.genre}_{self.species}"
+
+    def parameter_names(self):
+        return genre_table.parameter_names(genre_table.kind_of(self.genre))
 
     def reset_parameters(self):
         species = None if self.species == "NONE" else self.species
@@ -66,6 +84,8 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
         "sun_elevation": FloatProperty(name="Sun Elevation", min=-90.0, max=90.0, default=35.0),
         "sun_azimuth": FloatProperty(name="Sun Azimuth", min=-360.0, max=360.0, default=135.0),
         "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0)),
+        "upper_wind": FloatVectorProperty(name="Upper Wind (m/s)", size=2, default=(0.0, 0.0),
+                                          description="Wind near the tropopause, which pushes anvils"),
         "genres": CollectionProperty(type=MULTIGENRE_PG_genre),
         "active_genre": IntProperty(name="Active Genre", default=0),
         "output_path": StringProperty(name="Output", subtype="FILE_PATH", default="//clouds/sky.vdb",
@@ -75,7 +95,7 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
     }
 
 
-classes = (MULTIGENRE_PG_genre, MULTIGENRE_PG_sky)
+classes = (MULTIGENRE_PG_cell, MULTIGENRE_PG_genre, MULTIGENRE_PG_sky)
 
 
 def register():

@@ -21,7 +21,7 @@ def to_sky(settings, name="sky"):
         "domain": {"x": list(settings.x_range), "y": list(settings.y_range), "z": list(settings.z_range),
                    "voxel_size": settings.voxel_size},
         "sun": {"elevation_deg": settings.sun_elevation, "azimuth_deg": settings.sun_azimuth},
-        "wind": {"velocity": list(settings.wind)},
+        "wind": {"velocity": list(settings.wind), "upper_velocity": list(settings.upper_wind)},
         "bake": {"memory_budget_gb": settings.memory_budget_gb},
         "genres": {},
     }
@@ -29,12 +29,12 @@ def to_sky(settings, name="sky"):
     for item in settings.genres:
         if not item.enabled:
             continue
-        if item.genre in data["genres"]:
-            raise sky_mod.SkyFileError(f"genre {item.genre!r} is listed twice; remove one")
-        entry = {name: getattr(item, name) for name in sky_mod.genre_table.parameter_names()}
+        if item.key in data["genres"]:
+            raise sky_mod.SkyFileError(f"genre {item.key!r} is listed twice; remove one")
+        entry = {name: getattr(item, name) for name in item.parameter_names()}
         entry["density"] = item.density
-        if item.species != "NONE":
-            entry["species"] = item.species
+        if item.genre == "cumulonimbus" and len(item.cells):
+            entry["cells"] = [list(c.location) for c in item.cells]
         if item.coverage_source == "CONSTANT":
             entry["coverage"] = item.coverage_value
         elif item.coverage_source == "PROCEDURAL":
@@ -43,9 +43,9 @@ def to_sky(settings, name="sky"):
         else:
             if item.coverage_image is None:
                 raise sky_mod.SkyFileError(f"genre {item.genre!r}: coverage is 'Image' but no image is set")
-            arrays[item.genre] = image_coverage(item.coverage_image)
+            arrays[item.key] = image_coverage(item.coverage_image)
             entry["coverage"] = 1.0
-        data["genres"][item.genre] = entry
+        data["genres"][item.key] = entry
     sky = sky_mod.from_dict(data)
     for genre, array in arrays.items():
         cov = sky.layer(genre).coverage
@@ -61,6 +61,7 @@ def from_sky(sky, settings, load_image):
     settings.voxel_size = d.voxel_size
     settings.sun_elevation, settings.sun_azimuth = sky.sun.elevation_deg, sky.sun.azimuth_deg
     settings.wind = sky.wind.velocity
+    settings.upper_wind = sky.wind.upper_velocity
     settings.memory_budget_gb = sky.memory_budget_gb
     settings.genres.clear()
     for layer in sky.genres:
@@ -70,6 +71,8 @@ def from_sky(sky, settings, load_image):
         for name, value in layer.params.items():
             setattr(item, name, value)
         item.density = layer.density
+        for x, y in layer.cells:
+            item.cells.add().location = (x, y)
         cov = layer.coverage
         if cov.source == "constant":
             item.coverage_source, item.coverage_value = "CONSTANT", cov.value

@@ -38,20 +38,36 @@ class BakeRefused(Exception):
 @dataclass
 class BakePlan:
     sky: object
-    layers: list                # GenreLayer per evaluated genre, in evaluation order
+    layers: list                # GenreLayer of each evaluated layer genre, in evaluation order
     params: np.ndarray          # (G, P)
     offsets: np.ndarray         # (G, streams, octaves, 3)
     coverage: np.ndarray        # (G, nx, ny) float32
-    zoff: np.ndarray            # (G, nx, ny) float64, filtered terrain elevation
+    zoff: np.ndarray            # (nx, ny) float64, filtered terrain elevation
     origins: np.ndarray         # (B, 3) int64, candidate bricks
-    masks: np.ndarray           # (B, G) bool
+    masks: np.ndarray           # (B, G) bool: layer genres to evaluate in each brick
     shape: tuple                # voxels (nx, ny, nz)
     memory_bytes: int
+    cells: object = None        # CumulonimbusCells or None
     warnings: list = field(default_factory=list)
 
     @property
     def brick_count_total(self):
         return int(np.prod([-(-n // BRICK) for n in self.shape]))
+
+    @property
+    def genres(self):
+        names = [g.key for g in self.layers]
+        return names + ([g.key for g in self.cells.layers] if self.cells is not None else [])
+
+
+@dataclass
+class CumulonimbusCells:
+    layers: list                # the cumulonimbus entries
+    params: np.ndarray          # (C, P), one row per cell
+    centres: np.ndarray         # (C, 2)
+    offsets: np.ndarray         # (C, streams, octaves, 3)
+    boxes: np.ndarray           # (C, 6)
+    coverage: np.ndarray        # (nx, ny) float32, the entries' coverage combined (max)
 
 
 @dataclass
@@ -87,11 +103,14 @@ def params_hash(sky):
         if c.array is not None:
             d["array_sha256"] = hashlib.sha256(np.ascontiguousarray(c.array, np.float64).tobytes()).hexdigest()
         return d
+    terrain_doc = {k: str(v) for k, v in vars(sky.terrain).items() if k != "array"}
+    if sky.terrain.array is not None:
+        terrain_doc["array_sha256"] = hashlib.sha256(np.ascontiguousarray(sky.terrain.array, np.float64)).hexdigest()
     doc = {
-        "model": MODEL_VERSION, "seed": sky.seed, "domain": vars(sky.domain),
-        "terrain": {k: str(v) for k, v in vars(sky.terrain).items()},
-        "genres": [{"genre": g.genre, "species": g.species, "density": g.density, "params": g.params,
-                    "coverage": cov(g.coverage)} for g in sky.genres],
+        "model": MODEL_VERSION, "seed": sky.seed, "domain": vars(sky.domain), "terrain": terrain_doc,
+        "upper_wind": sky.wind.upper_velocity,
+        "genres": [{"key": g.key, "genre": g.genre, "species": g.species, "density": g.density, "params": g.params,
+                    "cells": g.cells, "coverage": cov(g.coverage)} for g in sky.genres],
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -122,58 +141,109 @@ def plan(sky):
     nx, ny, nz = shape
     h = dom.voxel_size
     warnings = []
-    elevation = terrain.filtered_elevation(sky.terrain, dom)
+    zoff = terrain.filtered_elevation(sky.terrain, dom)
 
-    kept, covs, zoffs = [], [], []
+    kept, covs = [], []
     for g in sky.genres:
-        number = genre_table.modelled_genres()[g.genre].number
         if g.params["sigma"] * g.density <= 0.0:
             continue
-        c = coverage_mod.sample(g.coverage, dom, sky.seed, number * 16 + 15, warnings)
-        if not (c > 0).any():
-            continue
-        kept.append(g)
-        covs.append(c)
-        zoffs.append(elevation)
-
+        c = coverage_mod.sample(g.coverage, dom, sky.seed, g.number * 16 + 15, warnings)
+        if c.max() > 0:
+            kept.append(g)
+            covs.append(c)
+    layers = [(g, c) for g, c in zip(kept, covs) if g.kind == "layer"]
+    storms = [(g, c) for g, c in zip(kept, covs) if g.kind == "cumulonimbus"]
     nbx, nby, nbz = (-(-n // BRICK) for n in shape)
-    n_genres = len(kept)
-    if n_genres == 0:
-        empty = np.zeros((0, 3), np.int64)
-        return BakePlan(sky, [], np.zeros((0, len(genre_table.parameter_names()))), np.zeros((0, 1, 1, 3)),
-                        np.zeros((0, nx, ny), np.float32), np.zeros((0, nx, ny)), empty,
-                        np.zeros((0, 0), bool), shape, 0, warnings)
-
-    params = np.stack([genre_table.pack(dict(g.params, sigma=g.params["sigma"] * g.density)) for g in kept])
-    offsets = np.stack([layer.offsets_for(sky.seed, genre_table.modelled_genres()[g.genre].number) for g in kept])
-    coverage = np.stack(covs)
-    zoff = np.stack(zoffs)
-
-    # Per brick column and genre: is coverage positive anywhere, and the terrain offset range.
-    pad_x, pad_y = nbx * BRICK - nx, nby * BRICK - ny
-    cov_pad = np.pad(coverage, ((0, 0), (0, pad_x), (0, pad_y)))
-    foot = cov_pad.reshape(n_genres, nbx, BRICK, nby, BRICK).max(axis=(2, 4)) > 0
-    z_pad = np.pad(zoff, ((0, 0), (0, pad_x), (0, pad_y)), mode="edge").reshape(n_genres, nbx, BRICK, nby, BRICK)
-    zmin, zmax = z_pad.min(axis=(2, 4)), z_pad.max(axis=(2, 4))
-
-    brick_lo = dom.z[0] + np.arange(nbz) * BRICK * h
-    brick_hi = brick_lo + BRICK * h
-    masks = np.zeros((nbx, nby, nbz, n_genres), bool)
-    for gi, g in enumerate(kept):
-        low, high = genre_table.band(g.params)
-        follow = g.params["terrain_follow"]
-        lo = low + follow * zmin[gi]                   # (nbx, nby)
-        hi = high + follow * zmax[gi]
-        overlap = (brick_lo[None, None, :] <= hi[..., None]) & (brick_hi[None, None, :] >= lo[..., None])
-        masks[..., gi] = overlap & foot[gi][..., None]
-    any_genre = masks.any(axis=3)
-    bx, by, bz = np.nonzero(any_genre)
+    any_brick = np.zeros((nbx, nby, nbz), bool)
+    n_params = len(genre_table.parameter_names("layer"))
+    params = np.zeros((len(layers), n_params))
+    offsets = np.zeros((len(layers), layer.N_STREAMS, layer.MAX_OCTAVES, 3))
+    coverage = np.zeros((len(layers), nx, ny), np.float32)
+    masks = np.zeros((nbx, nby, nbz, len(layers)), bool)
+    for gi, (g, c) in enumerate(layers):
+        params[gi] = genre_table.pack(dict(g.params, sigma=g.params["sigma"] * g.density))
+        offsets[gi] = layer.offsets_for(sky.seed, g.number)
+        coverage[gi] = c
+        masks[..., gi] = _layer_bricks(g, c, zoff, dom, shape)
+    any_brick |= masks.any(axis=3)
+    cells = _cumulonimbus_cells(sky, storms, zoff, warnings) if storms else None
+    if cells is not None:
+        any_brick |= _box_bricks(cells.boxes, dom, shape)
+    bx, by, bz = np.nonzero(any_brick)
     origins = np.stack([bx, by, bz], axis=1).astype(np.int64) * BRICK
-    brick_masks = masks[bx, by, bz]
-
-    memory = (coverage.nbytes + zoff.nbytes + masks.nbytes + origins.nbytes
+    memory = (coverage.nbytes * 2 + zoff.nbytes + masks.nbytes + origins.nbytes
               + int(len(origins) * _BRICK_BYTES * _WRITE_FACTOR))
-    return BakePlan(sky, kept, params, offsets, coverage, zoff, origins, brick_masks, shape, memory, warnings)
+    return BakePlan(sky, [g for g, _ in layers], params, offsets, coverage, zoff, origins, masks[bx, by, bz],
+                    shape, memory, cells, warnings)
+
+
+def _footprints(field2d, shape, reduce, pad_mode="constant"):
+    """Reduce a (nx, ny) field over each brick column's 8 x 8 footprint: (nbx, nby)."""
+    nx, ny, _ = shape
+    nbx, nby = -(-nx // BRICK), -(-ny // BRICK)
+    padded = np.pad(field2d, ((0, nbx * BRICK - nx), (0, nby * BRICK - ny)), mode=pad_mode)
+    return reduce(padded.reshape(nbx, BRICK, nby, BRICK), axis=(1, 3))
+
+
+def _brick_z(dom, shape):
+    nbz = -(-shape[2] // BRICK)
+    lo = dom.z[0] + np.arange(nbz) * BRICK * dom.voxel_size
+    return lo, lo + BRICK * dom.voxel_size
+
+
+def _layer_bricks(g, cov, zoff, dom, shape):
+    """Bricks (nbx, nby, nbz) where a layer genre has coverage over the footprint and its band overlaps."""
+    foot = _footprints(cov, shape, np.max) > 0
+    follow = g.params["terrain_follow"]
+    low, high = genre_table.band(g.params)
+    lo = low + follow * _footprints(zoff, shape, np.min, "edge")
+    hi = high + follow * _footprints(zoff, shape, np.max, "edge")
+    z_lo, z_hi = _brick_z(dom, shape)
+    overlap = (z_lo[None, None, :] <= hi[..., None]) & (z_hi[None, None, :] >= lo[..., None])
+    return overlap & foot[..., None]
+
+
+def _box_bricks(boxes, dom, shape):
+    """Bricks (nbx, nby, nbz) that overlap any of the world-space boxes (x0, x1, y0, y1, z0, z1)."""
+    nbx, nby, nbz = (-(-n // BRICK) for n in shape)
+    out = np.zeros((nbx, nby, nbz), bool)
+    size = BRICK * dom.voxel_size
+    for x0, x1, y0, y1, z0, z1 in boxes:
+        rng = []
+        for lo, hi, origin, n in ((x0, x1, dom.x[0], nbx), (y0, y1, dom.y[0], nby), (z0, z1, dom.z[0], nbz)):
+            a = max(0, int(np.floor((lo - origin) / size)))
+            b = min(n, int(np.floor((hi - origin) / size)) + 1)
+            rng.append(slice(a, b))
+        out[tuple(rng)] = True
+    return out
+
+
+def _cumulonimbus_cells(sky, storms, zoff, warnings):
+    from . import cumulonimbus
+    dom = sky.domain
+    rows, centres, offsets, per_cell = [], [], [], []
+    combined = np.zeros(storms[0][1].shape, np.float32)
+    for g, cov in storms:
+        combined = np.maximum(combined, cov)
+        cells = list(g.cells)
+        if not cells and g.coverage.source == "constant":
+            cells = [((dom.x[0] + dom.x[1]) / 2, (dom.y[0] + dom.y[1]) / 2)]
+        elif not cells:
+            cells = cumulonimbus.cells_from_coverage(cov, dom, 2.0 * g.params["anvil_radius_m"])
+            if not cells:
+                warnings.append(f"{g.key}: no coverage peak above 0.5, so no cell was placed")
+        p = dict(g.params, sigma=g.params["sigma"] * g.density,
+                 corolla_sigma=g.params["corolla_sigma"] * g.density)
+        for ci, centre in enumerate(cells):
+            rows.append(genre_table.pack(p, "cumulonimbus"))
+            centres.append(centre)
+            offsets.append(cumulonimbus.offsets_for(sky.seed, g.number, ci))
+            per_cell.append(p)
+    if not rows:
+        return None
+    boxes = cumulonimbus.cell_boxes(per_cell, centres, sky.wind.upper_velocity, (zoff.min(), zoff.max()))
+    return CumulonimbusCells([g for g, _ in storms], np.array(rows), np.array(centres, np.float64),
+                             np.array(offsets), boxes, combined)
 
 
 def dense_plan(sky):
@@ -183,6 +253,8 @@ def dense_plan(sky):
     grid = np.stack(np.meshgrid(np.arange(nbx), np.arange(nby), np.arange(nbz), indexing="ij"), -1).reshape(-1, 3)
     p.origins = grid.astype(np.int64) * BRICK
     p.masks = np.ones((len(grid), len(p.layers)), bool)
+    if p.cells is not None:
+        p.cells.boxes = np.tile([-np.inf, np.inf], 3)[None, :].repeat(len(p.cells.params), 0)
     return p
 
 
@@ -203,11 +275,19 @@ def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024)
         if stop <= start:
             break
         o = np.ascontiguousarray(p.origins[start:stop])
-        sig = np.empty((stop - start, BRICK, BRICK, BRICK), np.float32)
-        mu = np.empty_like(sig)
-        layer.evaluate_bricks(o, np.ascontiguousarray(p.masks[start:stop]), p.params, p.offsets, p.coverage,
-                              p.zoff, dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu,
-                              not dense)
+        sig = np.zeros((stop - start, BRICK, BRICK, BRICK), np.float32)
+        mu = np.zeros_like(sig)
+        if p.layers:
+            layer.evaluate_bricks(o, np.ascontiguousarray(p.masks[start:stop]), p.params, p.offsets, p.coverage,
+                                  p.zoff, dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu,
+                                  not dense)
+        if p.cells is not None:
+            from . import cumulonimbus
+            c = p.cells
+            cumulonimbus.evaluate_bricks(o, c.params, c.centres, c.offsets, c.boxes, c.coverage, p.zoff,
+                                         np.asarray(sky.wind.upper_velocity, np.float64), dom.x[0], dom.y[0],
+                                         dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu)
+        _finish_mu(sig, mu)
         nonempty = sig.reshape(len(sig), -1).max(axis=1) > 0
         keep_o.append(o[nonempty])
         keep_s.append(sig[nonempty])
@@ -224,5 +304,10 @@ def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024)
         "bricks_total": p.brick_count_total, "bricks_evaluated": n, "bricks_nonempty": len(origins),
         "voxels_active": int((sigma > 0).sum()), "seconds": seconds, "memory_estimate_bytes": p.memory_bytes,
     }
-    return BakeResult(sky, p.shape, origins, sigma, mu, [g.genre for g in p.layers], params_hash(sky), stats,
-                      p.warnings)
+    return BakeResult(sky, p.shape, origins, sigma, mu, p.genres, params_hash(sky), stats, p.warnings)
+
+
+def _finish_mu(sigma, smu):
+    """Turn the accumulated sigma * mu into the sigma-weighted mean mu, in [0, 1] (0 where sigma is 0)."""
+    np.divide(smu, sigma, out=smu, where=sigma > 0)
+    np.clip(smu, 0.0, 1.0, out=smu)

@@ -1,6 +1,6 @@
 """Genre identifiers, species and default parameters, read from ``addon/data``.
 
-The parameter schema (``genre_parameters.toml``) fixes the names, bounds and
+The parameter schema (``layer_parameters.toml``) fixes the names, bounds and
 order of a layer genre's parameters; ``genres.toml`` gives each genre's and
 species' defaults.  The same tables back the sky file, the command line and
 the Blender properties.
@@ -56,10 +56,18 @@ class GenreDefaults:
     species: dict  # species -> {parameter: value}
 
 
+#: Each genre's density function kind: the cumulonimbus has its own, every other genre is a layer.
+KINDS = ("layer", "cumulonimbus")
+
+
+def kind_of(genre):
+    return "cumulonimbus" if genre == "cumulonimbus" else "layer"
+
+
 @functools.cache
-def parameter_specs():
-    """The ordered parameter schema of layer genres, as a tuple of ParameterSpec."""
-    with open(DATA_DIR / "genre_parameters.toml", "rb") as f:
+def parameter_specs(kind="layer"):
+    """The ordered parameter schema of a density-function kind, as a tuple of ParameterSpec."""
+    with open(DATA_DIR / f"{kind}_parameters.toml", "rb") as f:
         table = tomllib.load(f)
     return tuple(
         ParameterSpec(name, float(t["min"]), float(t["max"]), bool(t.get("integer", False)), t["doc"])
@@ -68,8 +76,8 @@ def parameter_specs():
 
 
 @functools.cache
-def parameter_names():
-    return tuple(spec.name for spec in parameter_specs())
+def parameter_names(kind="layer"):
+    return tuple(spec.name for spec in parameter_specs(kind))
 
 
 @functools.cache
@@ -77,11 +85,11 @@ def modelled_genres():
     """Genres with a density model in this version: name -> GenreDefaults."""
     with open(DATA_DIR / "genres.toml", "rb") as f:
         table = tomllib.load(f)
-    specs = {s.name: s for s in parameter_specs()}
     out = {}
     for genre, t in table.items():
         if genre not in GENRE_SPECIES:
             raise ValueError(f"genres.toml: unknown genre {genre!r}")
+        specs = {s.name: s for s in parameter_specs(kind_of(genre))}
         species = {}
         for name, params in t["species"].items():
             if set(params) != set(specs):
@@ -99,13 +107,19 @@ def defaults(genre, species=None):
     return dict(g.species[g.default_species if species is None else species])
 
 
-def pack(params):
+def pack(params, kind="layer"):
     """A parameter dict as the float64 vector the kernels read, in schema order."""
-    return np.array([float(params[name]) for name in parameter_names()], np.float64)
+    return np.array([float(params[name]) for name in parameter_names(kind)], np.float64)
 
 
 def band(params):
-    """Lowest and highest altitude (m) the layer can reach before terrain offset."""
+    """Lowest and highest altitude (m) a layer genre can reach before terrain offset."""
     low = params["base_m"] - params["base_jitter_m"]
     high = params["base_m"] + params["base_jitter_m"] + params["thickness_m"] * (1.0 + params["top_jitter"])
     return low, high
+
+
+def noise_number(genre, species):
+    """The number that seeds a genre's noises: stable, distinct for each genre and species."""
+    g = modelled_genres()[genre]
+    return g.number * 4 + GENRE_SPECIES[genre].index(species)

@@ -1,18 +1,19 @@
 """Density of the layer genres (every genre but the cumulonimbus), evaluated brick by brick.
 
-For a genre with parameters from ``genre_parameters.toml``, at p = (x, y, z):
+For a genre with parameters from ``layer_parameters.toml``, at p = (x, y, z):
 
     z' = z - terrain_follow * e~(x, y)                      (e~: filtered terrain)
     b  = base + base_jitter * (2 N0(x, y) - 1)              base, modulated by noise
     H  = thickness * (1 + top_jitter * (2 N1(x, y) - 1))    thickness, modulated by noise
     h  = (z' - b) / H,   outside [0, 1] the density is 0
     g  = smoothstep(0, bottom_fade, h) * (1 - smoothstep(1 - top_fade, 1, h))
+    (u, v) = (x, y) rotated by -streak_angle, u along the streaks
     phi = (1 - shape_worley) * fBm_Perlin(q) + shape_worley * T_Worley(q)
-          with q = (x / shape_scale_xy, y / shape_scale_xy, z / shape_scale_z),
+          with q = (u / (shape_scale_xy * stretch), v / shape_scale_xy, z / shape_scale_z),
           then phi = clamp(0.5 + 2 (phi - 0.5), 0, 1)
     s  = (phi * g - (1 - fill)) / fill                      the low-frequency shape
     e  = erosion_strength * ((1 - erosion_worley) * fBm_Perlin(r) + erosion_worley * (1 - T_Worley(r)))
-          with r = p / erosion_scale, octaves of rising frequency
+          with r = (u / stretch, v, z) / erosion_scale, octaves of rising frequency
     d  = clamp(s - e, 0, 1)
     sigma = C_t(x, y) * sigma_t * d,   mu = lerp(mu_bottom, mu_top, h)
 
@@ -32,15 +33,15 @@ N_STREAMS = 6
 (STREAM_BASE, STREAM_TOP, STREAM_SHAPE_PERLIN, STREAM_SHAPE_WORLEY,
  STREAM_EROSION_PERLIN, STREAM_EROSION_WORLEY) = range(N_STREAMS)
 
-# Indices into the parameter vector; checked against genre_parameters.toml below.
+# Indices into the parameter vector; checked against layer_parameters.toml below.
 (BASE, THICKNESS, BASE_JITTER, TOP_JITTER, JITTER_SCALE, BOTTOM_FADE, TOP_FADE, SHAPE_XY, SHAPE_Z,
- SHAPE_OCTAVES, SHAPE_WORLEY, FILL, EROSION_SCALE, EROSION_OCTAVES, EROSION_STRENGTH, EROSION_WORLEY,
- SIGMA, MU_BOTTOM, MU_TOP, TERRAIN_FOLLOW) = range(20)
+ STRETCH, STREAK_ANGLE, SHAPE_OCTAVES, SHAPE_WORLEY, FILL, EROSION_SCALE, EROSION_OCTAVES, EROSION_STRENGTH,
+ EROSION_WORLEY, SIGMA, MU_BOTTOM, MU_TOP, TERRAIN_FOLLOW) = range(22)
 _ORDER = ("base_m", "thickness_m", "base_jitter_m", "top_jitter", "jitter_scale_m", "bottom_fade", "top_fade",
-          "shape_scale_xy_m", "shape_scale_z_m", "shape_octaves", "shape_worley", "fill", "erosion_scale_m",
-          "erosion_octaves", "erosion_strength", "erosion_worley", "sigma", "mu_bottom", "mu_top",
-          "terrain_follow")
-assert genres.parameter_names() == _ORDER, "layer.py indices disagree with genre_parameters.toml"
+          "shape_scale_xy_m", "shape_scale_z_m", "shape_stretch", "streak_angle_deg", "shape_octaves",
+          "shape_worley", "fill", "erosion_scale_m", "erosion_octaves", "erosion_strength", "erosion_worley",
+          "sigma", "mu_bottom", "mu_top", "terrain_follow")
+assert genres.parameter_names() == _ORDER, "layer.py indices disagree with layer_parameters.toml"
 
 LACUNARITY_PERLIN, GAIN_PERLIN = 2.0, 0.5
 # Octave sums normalised to [0, 1] gather around 0.5; the shape is spread over [0, 1] by this contrast.
@@ -93,8 +94,12 @@ def density(x, y, z, h, prm, off):
     g = _smoothstep(0.0, prm[BOTTOM_FADE], h) * (1.0 - _smoothstep(1.0 - prm[TOP_FADE], 1.0, h))
     if g <= 0.0:
         return 0.0
-    sx = x / prm[SHAPE_XY]
-    sy = y / prm[SHAPE_XY]
+    angle = prm[STREAK_ANGLE] * (np.pi / 180.0)
+    ca, sa = np.cos(angle), np.sin(angle)
+    u = (x * ca + y * sa) / prm[STRETCH]
+    v = -x * sa + y * ca
+    sx = u / prm[SHAPE_XY]
+    sy = v / prm[SHAPE_XY]
     sz = z / prm[SHAPE_Z]
     phi = _mix_noise(sx, sy, sz, np.int64(prm[SHAPE_OCTAVES]), prm[SHAPE_WORLEY],
                      off[STREAM_SHAPE_PERLIN], off[STREAM_SHAPE_WORLEY], False)
@@ -106,27 +111,25 @@ def density(x, y, z, h, prm, off):
     octaves = np.int64(prm[EROSION_OCTAVES])
     if octaves > 0 and prm[EROSION_STRENGTH] > 0.0:
         inv = 1.0 / prm[EROSION_SCALE]
-        erosion = prm[EROSION_STRENGTH] * _mix_noise(x * inv, y * inv, z * inv, octaves, prm[EROSION_WORLEY],
+        erosion = prm[EROSION_STRENGTH] * _mix_noise(u * inv, v * inv, z * inv, octaves, prm[EROSION_WORLEY],
                                                      off[STREAM_EROSION_PERLIN], off[STREAM_EROSION_WORLEY], True)
     return min(1.0, max(0.0, s - erosion))
 
 
 @njit(parallel=True, cache=True)
 def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0, h, nx, ny, nz,
-                    out_sigma, out_mu, skip_columns=True):
-    """Evaluate sigma and mu on bricks of 8^3 voxels.
+                    out_sigma, out_smu, skip_columns=True):
+    """Add sigma and sigma * mu of the layer genres into bricks of 8^3 voxels (B, 8, 8, 8).
 
     origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which
     genres to evaluate in each brick; params (G, P); offsets (G, streams,
-    octaves, 3); coverage and zoff (G, nx, ny).  Voxel (i, j, k) has its centre
+    octaves, 3); coverage (G, nx, ny); zoff (nx, ny) filtered terrain elevation.  Voxel (i, j, k) has its centre
     at (x0 + (i + 0.5) h, ...).  Voxels outside the domain stay 0.  With
     ``skip_columns`` off, every voxel is evaluated (the dense reference)."""
     n_genres = params.shape[0]
     for b in prange(origins.shape[0]):
         sig = out_sigma[b]
-        smu = out_mu[b]
-        sig[:] = 0.0
-        smu[:] = 0.0
+        smu = out_smu[b]
         ox, oy, oz = origins[b, 0], origins[b, 1], origins[b, 2]
         z_lo = z0 + oz * h
         z_hi = z0 + (oz + BRICK) * h
@@ -148,7 +151,7 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0,
                     if skip_columns and c <= 0.0:
                         continue
                     y = y0 + (iy + 0.5) * h
-                    base, thickness = column_bounds(x, y, zoff[g, ix, iy], prm, off)
+                    base, thickness = column_bounds(x, y, zoff[ix, iy], prm, off)
                     if skip_columns and (base > z_hi or base + thickness < z_lo):
                         continue
                     for k in range(BRICK):
@@ -162,8 +165,3 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0,
                             s = c * prm[SIGMA] * d
                             sig[i, j, k] += s
                             smu[i, j, k] += s * (prm[MU_BOTTOM] + (prm[MU_TOP] - prm[MU_BOTTOM]) * rel)
-        for i in range(BRICK):
-            for j in range(BRICK):
-                for k in range(BRICK):
-                    if sig[i, j, k] > 0.0:
-                        smu[i, j, k] = min(1.0, max(0.0, smu[i, j, k] / sig[i, j, k]))

@@ -52,8 +52,18 @@ class GenreLayer:
     genre: str
     species: str
     coverage: Coverage
-    params: dict                    # every layer parameter, defaults merged with overrides
+    params: dict                    # every parameter of the genre's kind, defaults merged with overrides
     density: float = 1.0            # multiplier on sigma
+    key: str = ""                   # its name in the sky file: the genre, or genre_species
+    cells: list = field(default_factory=list)   # cumulonimbus: (x, y) of each cell; empty: from coverage
+
+    @property
+    def kind(self):
+        return genre_table.kind_of(self.genre)
+
+    @property
+    def number(self):
+        return genre_table.noise_number(self.genre, self.species)
 
 
 @dataclass
@@ -71,8 +81,9 @@ class Wind:
 
 @dataclass
 class Terrain:
-    source: str = "none"            # none | image
+    source: str = "none"            # none | image | array (an in-memory height map, e.g. from a Blender mesh)
     image: Path = None
+    array: object = None            # array: 2-D heights in metres, rows top (+y) to bottom
     height_range: tuple = (0.0, 1000.0)   # metres for image values 0 and 1
     filter_radius_m: float = 5000.0
 
@@ -90,11 +101,15 @@ class Sky:
     memory_budget_gb: float = 8.0
     source: Path = None             # the file it came from, if any
 
-    def layer(self, genre):
+    def layer(self, key):
+        """The genre entry named ``key`` (a genre, or genre_species as in the sky file)."""
         for g in self.genres:
-            if g.genre == genre:
+            if g.key == key:
                 return g
-        raise KeyError(genre)
+        for g in self.genres:
+            if g.genre == key:
+                return g
+        raise KeyError(key)
 
 
 # ------------------------------------------------------------------ reading
@@ -200,8 +215,8 @@ def from_dict(data, base_dir=Path(".")):
     sky.memory_budget_gb = bake.number("memory_budget_gb", 8.0, 0.0, open_lo=True)
     bake.done()
     genres_table = root.sub("genres")
-    for name in genres_table.table:
-        sky.genres.append(_genre(genres_table.sub(name), name))
+    for key in genres_table.table:
+        sky.genres.append(_genre(genres_table.sub(key), key))
     genres_table.done()
     root.done()
     return sky
@@ -246,25 +261,48 @@ def _terrain(t):
     return terrain
 
 
-def _genre(t, name):
-    if name not in genre_table.GENRE_SPECIES:
-        raise SkyFileError(f"{t.where}: unknown genre (allowed: {', '.join(genre_table.GENRE_SPECIES)})")
+def _split_key(key, where):
+    """A genres table key: 'cumulus' (default species) or 'cumulus_congestus'."""
+    if key in genre_table.GENRE_SPECIES:
+        return key, None
+    genre, _, species = key.partition("_")
+    if genre in genre_table.GENRE_SPECIES and species in genre_table.GENRE_SPECIES[genre]:
+        return genre, species
+    names = list(genre_table.GENRE_SPECIES) + [f"{g}_{s}" for g, ss in genre_table.GENRE_SPECIES.items()
+                                                   for s in ss if s]
+    raise SkyFileError(f"{where}: unknown genre (allowed: {', '.join(names)})")
+
+
+def _genre(t, key):
+    genre, species = _split_key(key, t.where)
     modelled = genre_table.modelled_genres()
-    if name not in modelled:
-        raise SkyFileError(f"{t.where}: this version has no model for {name!r} yet "
-                           f"(modelled: {', '.join(sorted(modelled))})")
-    species_names = tuple(modelled[name].species)
-    species = t.string("species", modelled[name].default_species, species_names)
-    params = genre_table.defaults(name, species)
-    for spec in genre_table.parameter_specs():
+    species_names = tuple(modelled[genre].species)
+    if species is None:
+        species = t.string("species", modelled[genre].default_species, species_names)
+    params = genre_table.defaults(genre, species)
+    for spec in genre_table.parameter_specs(genre_table.kind_of(genre)):
         if t.has(spec.name):
             t.used.add(spec.name)
             try:
                 params[spec.name] = spec.check(t.table[spec.name], f"{t.where}.{spec.name}")
             except ValueError as exc:
                 raise SkyFileError(str(exc)) from None
-    layer = GenreLayer(genre=name, species=species, coverage=_coverage(t), params=params,
-                       density=t.number("density", 1.0, 0.0, 1000.0))
+    layer = GenreLayer(genre=genre, species=species, coverage=_coverage(t), params=params,
+                       density=t.number("density", 1.0, 0.0, 1000.0), key=key)
+    if layer.kind == "cumulonimbus":
+        from . import cumulonimbus
+        try:
+            cumulonimbus.check(params)
+        except ValueError as exc:
+            raise SkyFileError(f"{t.where}: {exc}") from None
+        if t.has("cells"):
+            cells = t._get("cells", [])
+            if not (isinstance(cells, list) and all(
+                    isinstance(c, list) and len(c) == 2 and all(isinstance(v, (int, float)) and
+                                                                not isinstance(v, bool) and math.isfinite(v)
+                                                                for v in c) for c in cells)):
+                raise SkyFileError(f"{t.where}.cells: must be a list of [x, y] pairs in metres, got {cells!r}")
+            layer.cells = [(float(x), float(y)) for x, y in cells]
     t.done()
     return layer
 

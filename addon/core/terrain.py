@@ -12,9 +12,14 @@ def filtered_elevation(terrain, domain):
     nx, ny, _ = domain.shape()
     if terrain.source == "none":
         return np.zeros((nx, ny))
-    img = maps.read_image(terrain.image)
-    if not np.isfinite(img).all():
-        raise ValueError(f"terrain image {terrain.image} contains NaN or Inf")
-    lo, hi = terrain.height_range
-    heights = maps.sample_over_domain(lo + (hi - lo) * img, domain)
+    if terrain.source == "array":
+        heights = np.asarray(terrain.array, np.float64)
+        label = "terrain height map"
+    else:
+        lo, hi = terrain.height_range
+        heights = lo + (hi - lo) * maps.read_image(terrain.image)
+        label = f"terrain image {terrain.image}"
+    if heights.ndim != 2 or heights.size == 0 or not np.isfinite(heights).all():
+        raise ValueError(f"{label} must be a finite, non-empty 2-D map")
+    heights = maps.sample_over_domain(heights, domain)
     return maps.gaussian_filter(heights, terrain.filter_radius_m / domain.voxel_size)
