@@ -97,11 +97,26 @@ def main(argv=None):
     report["culled_vs_dense"] = {"extent_km": extent / 1000, "fraction": 0.10, "culled_s": culled_s,
                                  "dense_s": dense_s, "speedup": dense_s / culled_s,
                                  "identical": bool(np.array_equal(culled.dense()[0], dense.dense()[0]))}
+    report["per_genre"] = per_genre()
     print_tables(report)
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "bake.json").write_text(json.dumps(report, indent=2))
     plot(report, RESULTS / "bake.png")
     print(f"\nwrote {RESULTS / 'bake.json'} and {RESULTS / 'bake.png'}")
+
+
+def per_genre():
+    """Each genre preset (and the mixed sky) as shipped: bake time and throughput."""
+    rows = []
+    for path in sorted((ROOT / "examples" / "genres").glob("*.toml")) + [ROOT / "examples" / "mixed_sky.toml"]:
+        s = sky.load(path)
+        seconds, r = timed_bake(s)
+        evaluated = r.stats["bricks_evaluated"] * bake.BRICK ** 3
+        rows.append({"sky": path.stem, "voxel_m": s.domain.voxel_size, "seconds": seconds,
+                     "voxels_evaluated": evaluated, "voxels_active": r.stats["voxels_active"],
+                     "evaluated_voxels_per_s": evaluated / seconds,
+                     "active_voxels_per_s": r.stats["voxels_active"] / seconds})
+    return rows
 
 
 def print_tables(r):
@@ -120,6 +135,12 @@ def print_tables(r):
     for row in r["by_domain_size"]:
         print(f"| {row['extent_km']:.0f} km | 10 % | {row['voxels_total'] / 1e6:.1f} M | "
               f"{row['voxels_active']} | {row['seconds']:.2f} |")
+    print("\n| sky (examples/) | voxel (m) | bake (s) | voxels evaluated | active voxels | evaluated/s | active/s |")
+    print("|---|---|---|---|---|---|---|")
+    for row in r["per_genre"]:
+        print(f"| {row['sky']} | {row['voxel_m']:.0f} | {row['seconds']:.2f} | {row['voxels_evaluated'] / 1e6:.1f} M | "
+              f"{row['voxels_active'] / 1e6:.2f} M | {row['evaluated_voxels_per_s'] / 1e6:.1f} M | "
+              f"{row['active_voxels_per_s'] / 1e6:.2f} M |")
     c = r["culled_vs_dense"]
     print(f"\nculled {c['culled_s']:.2f} s, dense {c['dense_s']:.2f} s: {c['speedup']:.1f}x faster, "
           f"identical grids: {c['identical']}")

@@ -80,3 +80,29 @@ def test_optical_depth_does_not_depend_on_the_unit_scale(blender, empty_scene, t
         assert density_per_unit == pytest.approx(metres_per_unit)
         assert scale.x * density_per_unit == pytest.approx(1.0)
     empty_scene.unit_settings.scale_length = 1.0
+
+
+def test_terrain_mesh_object_lifts_a_low_genre(blender, empty_scene, tmp_path):
+    from addon.core import vdb
+    s = _setup(empty_scene, tmp_path)
+    s.z_range = (0.0, 1500.0)
+    blender.ops.multigenre.add_genre(genre="stratus")
+    g = s.genres[0]
+    g.base_jitter_m, g.top_jitter, g.fill, g.erosion_strength, g.bottom_fade = 0.0, 0.0, 1.0, 0.0, 0.001
+
+    def lowest_cloud():
+        assert blender.ops.multigenre.bake() == {"FINISHED"}
+        grids, _ = vdb.read_dense(tmp_path / "sky.vdb", (32, 32, 30))
+        occupied = np.nonzero(grids["density"].max(axis=(0, 1)) > 0)[0]
+        return (occupied[0] + 0.5) * 50.0
+
+    flat = lowest_cloud()
+    mesh = blender.data.meshes.new("ground")
+    mesh.from_pydata([(-2000, -2000, 200), (2000, -2000, 200), (2000, 2000, 200), (-2000, 2000, 200)], [],
+                     [(0, 1, 2, 3)])
+    ground = blender.data.objects.new("ground", mesh)
+    empty_scene.collection.objects.link(ground)
+    s.terrain_object = ground
+    s.terrain_filter_radius = 0.0
+    raised = lowest_cloud()
+    assert raised - flat == pytest.approx(g.terrain_follow * 200.0, abs=50.0)

@@ -78,7 +78,7 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
     def _prepare(self, context):
         settings = context.scene.multigenre_sky
         try:
-            sky = sky_bridge.to_sky(settings, name=context.scene.name)
+            sky = sky_bridge.to_sky(settings, name=context.scene.name, scene=context.scene)
         except (sky_mod.SkyFileError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return None

@@ -1,5 +1,8 @@
 """Between the scene's sky settings and ``core.sky.Sky``."""
+import bpy
 import numpy as np
+from mathutils import Vector
+from mathutils.bvhtree import BVHTree
 
 from ..core import sky as sky_mod
 
@@ -14,7 +17,33 @@ def image_coverage(image):
     return buf.reshape(h, w, image.channels)[::-1, :, 0].astype(np.float64)
 
 
-def to_sky(settings, name="sky"):
+def terrain_heights(obj, domain, metres_per_unit, depsgraph, resolution=256):
+    """Heights (m) of a mesh object over the domain, rows top (+y) to bottom, by rays cast straight down.
+
+    Columns where the ray misses the mesh are at sea level (0 m)."""
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        mw = evaluated.matrix_world
+        tree = BVHTree.FromPolygons([mw @ v.co for v in mesh.vertices], [tuple(p.vertices) for p in mesh.polygons])
+    finally:
+        evaluated.to_mesh_clear()
+    nx, ny, _ = domain.shape()
+    cols, rows = min(resolution, nx), min(resolution, ny)
+    xs = np.linspace(domain.x[0], domain.x[1], cols + 1)[:-1] + (domain.x[1] - domain.x[0]) / cols / 2
+    ys = np.linspace(domain.y[1], domain.y[0], rows + 1)[:-1] - (domain.y[1] - domain.y[0]) / rows / 2
+    top = 1.0e7 / metres_per_unit
+    heights = np.zeros((rows, cols))
+    down = Vector((0.0, 0.0, -1.0))
+    for r, y in enumerate(ys):
+        for c, x in enumerate(xs):
+            hit = tree.ray_cast(Vector((x / metres_per_unit, y / metres_per_unit, top)), down)[0]
+            if hit is not None:
+                heights[r, c] = hit.z * metres_per_unit
+    return heights
+
+
+def to_sky(settings, name="sky", scene=None):
     """A core Sky from ``scene.multigenre_sky``; raises SkyFileError with the property's name on bad values."""
     data = {
         "name": name, "seed": settings.seed,
@@ -47,6 +76,12 @@ def to_sky(settings, name="sky"):
             entry["coverage"] = 1.0
         data["genres"][item.key] = entry
     sky = sky_mod.from_dict(data)
+    if settings.terrain_object is not None:
+        scene = scene or bpy.context.scene
+        sky.terrain.source = "array"
+        sky.terrain.filter_radius_m = settings.terrain_filter_radius
+        sky.terrain.array = terrain_heights(settings.terrain_object, sky.domain, scene.unit_settings.scale_length,
+                                            bpy.context.evaluated_depsgraph_get())
     for genre, array in arrays.items():
         cov = sky.layer(genre).coverage
         cov.source, cov.array = "array", array
