@@ -1,0 +1,135 @@
+"""The atmosphere of a spherical planet: Rayleigh and Mie scattering with exponential profiles and an ozone
+absorption layer.  Constants: Hillaire 2020 ("A Scalable and Production Ready Sky and Atmosphere Rendering
+Technique", EGSR 2020; the values of its reference implementation's Earth setup), at 680, 550 and 440 nm.
+
+Coordinates are the model's: metres, z up from sea level; the planet's centre is at (0, 0, -R_ground).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+R_GROUND = 6360.0e3
+R_TOP = 6460.0e3
+RAYLEIGH_SCATTERING = np.array([5.802e-6, 13.558e-6, 33.1e-6])     # 1/m at sea level
+RAYLEIGH_HEIGHT = 8000.0
+MIE_SCATTERING = 3.996e-6
+MIE_EXTINCTION = 4.440e-6
+MIE_HEIGHT = 1200.0
+MIE_G = 0.8                                                         # Cornette-Shanks
+OZONE_ABSORPTION = np.array([0.650e-6, 1.881e-6, 0.085e-6])        # 1/m at the peak
+OZONE_CENTRE, OZONE_HALF_WIDTH = 25000.0, 15000.0
+SUN_ANGULAR_RADIUS = 0.004675                                       # rad (Bruneton 2017)
+
+LUT_HEIGHTS, LUT_ANGLES = 128, 256
+
+
+@njit(cache=True)
+def altitude(x, y, z):
+    """Height above the ground sphere."""
+    zc = z + R_GROUND
+    return math.sqrt(x * x + y * y + zc * zc) - R_GROUND
+
+
+@njit(cache=True)
+def ray_sphere(ox, oy, oz, dx, dy, dz, radius):
+    """Distances (t0, t1) along a unit ray to a sphere about the planet's centre; (inf, inf) if it misses."""
+    oz2 = oz + R_GROUND
+    b = ox * dx + oy * dy + oz2 * dz
+    c = ox * ox + oy * oy + oz2 * oz2 - radius * radius
+    disc = b * b - c
+    if disc < 0.0:
+        return math.inf, math.inf
+    s = math.sqrt(disc)
+    # Stable roots.
+    q = -b - s if b > 0.0 else -b + s
+    t0, t1 = c / q if q != 0.0 else -b, q
+    if t0 > t1:
+        t0, t1 = t1, t0
+    return t0, t1
+
+
+@njit(cache=True)
+def coefficients(h, out_scat_r, out_ext):
+    """Rayleigh scattering (RGB), Mie scattering (scalar) at height h; extinction RGB into out_ext."""
+    h = max(h, 0.0)
+    dr = math.exp(-h / RAYLEIGH_HEIGHT)
+    dm = math.exp(-h / MIE_HEIGHT)
+    do = max(0.0, 1.0 - abs(h - OZONE_CENTRE) / OZONE_HALF_WIDTH)
+    for c in range(3):
+        out_scat_r[c] = RAYLEIGH_SCATTERING[c] * dr
+        out_ext[c] = out_scat_r[c] + MIE_EXTINCTION * dm + OZONE_ABSORPTION[c] * do
+    return MIE_SCATTERING * dm
+
+
+@njit(cache=True)
+def optical_depth(ox, oy, oz, dx, dy, dz, length, steps, out):
+    """Optical depth (RGB) of the air along a segment, midpoint rule."""
+    scat = np.empty(3)
+    ext = np.empty(3)
+    out[:] = 0.0
+    dt = length / steps
+    for i in range(steps):
+        t = (i + 0.5) * dt
+        coefficients(altitude(ox + t * dx, oy + t * dy, oz + t * dz), scat, ext)
+        for c in range(3):
+            out[c] += ext[c] * dt
+
+
+@njit(cache=True)
+def transmittance_to_space(ox, oy, oz, dx, dy, dz, steps, out):
+    """Transmittance of the air from a point towards a direction, to the top of the atmosphere (0 if the ground
+    is in the way)."""
+    g0, g1 = ray_sphere(ox, oy, oz, dx, dy, dz, R_GROUND)
+    if g0 > 0.0 and g0 != math.inf:
+        out[:] = 0.0
+        return
+    t0, t1 = ray_sphere(ox, oy, oz, dx, dy, dz, R_TOP)
+    if t1 == math.inf or t1 <= 0.0:
+        out[:] = 1.0
+        return
+    start = max(t0, 0.0)
+    optical_depth(ox + start * dx, oy + start * dy, oz + start * dz, dx, dy, dz, t1 - start, steps, out)
+    for c in range(3):
+        out[c] = math.exp(-out[c])
+
+
+@njit(cache=True)
+def _lut_coords(h, mu):
+    u = math.sqrt(min(max(h, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (LUT_HEIGHTS - 1)
+    v = (min(max(mu, -1.0), 1.0) * 0.5 + 0.5) * (LUT_ANGLES - 1)
+    return u, v
+
+
+def transmittance_lut(steps=500):
+    """Sun transmittance T(h, cos zenith), (LUT_HEIGHTS, LUT_ANGLES, 3), by ray marching each entry."""
+    return _build_lut(steps)
+
+
+@njit(cache=True)
+def _build_lut(steps):
+    lut = np.empty((LUT_HEIGHTS, LUT_ANGLES, 3))
+    out = np.empty(3)
+    for i in range(LUT_HEIGHTS):
+        h = (i / (LUT_HEIGHTS - 1)) ** 2 * (R_TOP - R_GROUND)
+        for j in range(LUT_ANGLES):
+            mu = j / (LUT_ANGLES - 1) * 2.0 - 1.0
+            sin = math.sqrt(max(0.0, 1.0 - mu * mu))
+            transmittance_to_space(0.0, 0.0, h, sin, 0.0, mu, steps, out)
+            lut[i, j, :] = out
+    return lut
+
+
+@njit(cache=True)
+def lut_transmittance(lut, x, y, z, sx, sy, sz, out):
+    """Sun transmittance at p from the table: height and the cosine between the local vertical and the sun."""
+    zc = z + R_GROUND
+    r = math.sqrt(x * x + y * y + zc * zc)
+    mu = (x * sx + y * sy + zc * sz) / r
+    u, v = _lut_coords(r - R_GROUND, mu)
+    i0 = min(int(u), LUT_HEIGHTS - 2)
+    j0 = min(int(v), LUT_ANGLES - 2)
+    fu, fv = u - i0, v - j0
+    for c in range(3):
+        out[c] = ((lut[i0, j0, c] * (1 - fv) + lut[i0, j0 + 1, c] * fv) * (1 - fu)
+                  + (lut[i0 + 1, j0, c] * (1 - fv) + lut[i0 + 1, j0 + 1, c] * fv) * fu)

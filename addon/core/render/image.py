@@ -1,0 +1,42 @@
+"""Writing renders: linear EXR (radiance, cloud transmittance, depth) or PNG through a view transform."""
+from pathlib import Path
+
+import numpy as np
+
+from .. import bundled
+
+
+def view_transform(rgb, exposure_ev=0.0, irradiance=1.0):
+    """Linear radiance to display sRGB in [0, 1]: a fixed exposure (so frames of an animation match), the ACES
+    filmic curve fit of Narkowicz 2015, then the sRGB transfer function."""
+    x = np.asarray(rgb, np.float64) * (8.0 / max(irradiance, 1e-12)) * 2.0 ** exposure_ev
+    x = np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def write(output, path, exposure_ev=0.0, irradiance=1.0):
+    """Write a RenderOutput: ``.exr`` keeps linear radiance plus the passes; ``.png`` applies the view transform."""
+    oiio = bundled.openimageio()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rgb = output.rgb[::-1]                               # image files store the top row first
+    suffix = path.suffix.lower()
+    if suffix == ".exr":
+        depth = np.where(np.isfinite(output.depth), output.depth, 1.0e10)[::-1]
+        pixels = np.concatenate([rgb, np.ones(rgb.shape[:2] + (1,)), output.transmittance[::-1, :, None],
+                                 depth[..., None]], axis=2).astype(np.float32)
+        spec = oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 6, "float")
+        spec.channelnames = ("R", "G", "B", "A", "cloud_transmittance", "depth")
+    elif suffix == ".png":
+        pixels = (view_transform(rgb, exposure_ev, irradiance) * 255.0 + 0.5).astype(np.uint8)
+        spec = oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, "uint8")
+    else:
+        raise ValueError(f"output must end in .exr or .png, got {path.name}")
+    out = oiio.ImageOutput.create(str(path))
+    if out is None or not out.open(str(path), spec):
+        raise OSError(f"cannot write {path}: {oiio.geterror()}")
+    try:
+        out.write_image(np.ascontiguousarray(pixels))
+    finally:
+        out.close()
+    return path

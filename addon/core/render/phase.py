@@ -1,0 +1,174 @@
+"""Phase functions, each normalised over the sphere (2 pi * integral over cos(theta) in [-1, 1] = 1).
+
+The cloud default is the analytic Mie approximation of Jendersie and d'Eon (SIGGRAPH 2023 Talks, "An Approximate
+Mie Scattering Function for Fog and Cloud Rendering"): a blend of Henyey-Greenstein and Draine lobes whose
+parameters are fitted functions of the droplet diameter d (5-50 um).  Henyey-Greenstein, a two-lobe HG and
+Cornette-Shanks are options; a table of the exact Lorenz-Mie phase function of a cloud droplet size distribution,
+computed with miepython, is the accuracy reference.
+"""
+import hashlib
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+INV_4PI = 1.0 / (4.0 * math.pi)
+
+# Kinds, as the kernels know them.
+ISOTROPIC, HENYEY_GREENSTEIN, TWO_LOBE_HG, CORNETTE_SHANKS, JENDERSIE_DEON, TABULATED, RAYLEIGH = range(7)
+KIND_NAMES = {"isotropic": ISOTROPIC, "henyey_greenstein": HENYEY_GREENSTEIN, "two_lobe_hg": TWO_LOBE_HG,
+              "cornette_shanks": CORNETTE_SHANKS, "jendersie_deon": JENDERSIE_DEON, "mie": TABULATED,
+              "rayleigh": RAYLEIGH}
+
+
+@njit(cache=True)
+def henyey_greenstein(mu, g):
+    denom = 1.0 + g * g - 2.0 * g * mu
+    return (1.0 - g * g) * INV_4PI / (denom * math.sqrt(denom))
+
+
+@njit(cache=True)
+def cornette_shanks(mu, g):
+    denom = 1.0 + g * g - 2.0 * g * mu
+    return 3.0 * (1.0 - g * g) * (1.0 + mu * mu) / (8.0 * math.pi * (2.0 + g * g) * denom * math.sqrt(denom))
+
+
+@njit(cache=True)
+def draine(mu, g, alpha):
+    denom = 1.0 + g * g - 2.0 * g * mu
+    return ((1.0 - g * g) * (1.0 + alpha * mu * mu)
+            / (4.0 * math.pi * (1.0 + alpha * (1.0 + 2.0 * g * g) / 3.0) * denom * math.sqrt(denom)))
+
+
+@njit(cache=True)
+def rayleigh(mu):
+    return 3.0 / (16.0 * math.pi) * (1.0 + mu * mu)
+
+
+def jendersie_deon_parameters(diameter_um):
+    """(g_HG, g_D, alpha, w_D) of the fit, for a droplet diameter in micrometres (valid 5 to 50)."""
+    d = float(diameter_um)
+    if not 5.0 <= d <= 50.0:
+        raise ValueError(f"droplet diameter must be from 5 to 50 um for the Jendersie-d'Eon fit, got {d:g}")
+    g_hg = math.exp(-0.0990567 / (d - 1.67154))
+    g_d = math.exp(-2.20679 / (d + 3.91029) - 0.428934)
+    alpha = math.exp(3.62489 - 8.29288 / (d + 5.52825))
+    w_d = math.exp(-0.599085 / (d - 0.641583) - 0.665888)
+    return g_hg, g_d, alpha, w_d
+
+
+@njit(cache=True)
+def _tabulated(mu, cos_table, values):
+    # cos_table ascending; linear interpolation in cos(theta).
+    n = cos_table.shape[0]
+    if mu <= cos_table[0]:
+        return values[0]
+    if mu >= cos_table[n - 1]:
+        return values[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if cos_table[mid] <= mu:
+            lo = mid
+        else:
+            hi = mid
+    t = (mu - cos_table[lo]) / (cos_table[hi] - cos_table[lo])
+    return values[lo] * (1.0 - t) + values[hi] * t
+
+
+@njit(cache=True)
+def evaluate(kind, prm, cos_table, values, mu):
+    """Phase function value (1/sr) at cos(theta) = mu."""
+    if kind == HENYEY_GREENSTEIN:
+        return henyey_greenstein(mu, prm[0])
+    if kind == TWO_LOBE_HG:
+        return prm[2] * henyey_greenstein(mu, prm[0]) + (1.0 - prm[2]) * henyey_greenstein(mu, prm[1])
+    if kind == CORNETTE_SHANKS:
+        return cornette_shanks(mu, prm[0])
+    if kind == JENDERSIE_DEON:
+        return (1.0 - prm[3]) * henyey_greenstein(mu, prm[0]) + prm[3] * draine(mu, prm[1], prm[2])
+    if kind == TABULATED:
+        return _tabulated(mu, cos_table, values)
+    if kind == RAYLEIGH:
+        return rayleigh(mu)
+    return INV_4PI
+
+
+class Phase:
+    """A phase function as the kernels take it: kind, 4 parameters, and a table (for 'mie')."""
+
+    def __init__(self, name="jendersie_deon", g=0.85, g2=-0.3, weight=0.9, diameter_um=20.0, table=None):
+        if name not in KIND_NAMES:
+            raise ValueError(f"phase function must be one of {', '.join(KIND_NAMES)}, got {name!r}")
+        if name in ("henyey_greenstein", "two_lobe_hg", "cornette_shanks") and not -1.0 < g < 1.0:
+            raise ValueError(f"g must lie strictly between -1 and 1, got {g}")
+        self.name, self.kind = name, KIND_NAMES[name]
+        self.params = np.zeros(4)
+        self.cos_table = np.zeros(2)
+        self.values = np.zeros(2)
+        if name in ("henyey_greenstein", "cornette_shanks"):
+            self.params[0] = g
+        elif name == "two_lobe_hg":
+            self.params[:3] = (g, g2, weight)
+        elif name == "jendersie_deon":
+            self.params[:] = jendersie_deon_parameters(diameter_um)
+        elif name == "mie":
+            self.cos_table, self.values = table if table is not None else mie_table()
+
+    def __call__(self, mu):
+        mu = np.asarray(mu, np.float64)
+        return np.vectorize(lambda m: evaluate(self.kind, self.params, self.cos_table, self.values, m))(mu)
+
+
+def sphere_integral(phase, n=200001):
+    """2 pi * integral of the phase function over cos(theta), by the trapezoid rule on a grid dense near the
+    forward peak (mu = 1 - 2 u^2)."""
+    u = np.linspace(0.0, 1.0, n)
+    mu = 1.0 - 2.0 * u * u
+    values = phase(mu)
+    return 2.0 * math.pi * np.trapz(values * 4.0 * u, u)
+
+
+# ------------------------------------------------------------------ exact Lorenz-Mie reference
+
+def _cache_dir():
+    base = os.environ.get("MULTIGENRE_CACHE_DIR")
+    return Path(base) if base else Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
+
+
+def mie_table(r_eff_um=10.0, v_eff=0.1, wavelength_um=0.55, n_water=1.333, n_theta=2400, n_radii=96):
+    """Phase function of a gamma distribution of water droplets (effective radius and variance, Hansen and Travis
+    1974), by Lorenz-Mie theory (miepython), weighted by scattering cross-section; cached on disk.
+
+    Returns (cos_theta ascending, values in 1/sr), normalised to 1 over the sphere."""
+    key = f"{r_eff_um}-{v_eff}-{wavelength_um}-{n_water}-{n_theta}-{n_radii}"
+    path = _cache_dir() / f"mie_phase_{hashlib.sha1(key.encode()).hexdigest()[:12]}.npz"
+    if path.exists():
+        data = np.load(path)
+        return data["cos"], data["values"]
+    import miepython
+    # theta grid: dense near the forward peak.
+    t = np.linspace(0.0, 1.0, n_theta)
+    theta = math.pi * t ** 2
+    mu = np.cos(theta)
+    radii = np.linspace(0.5, r_eff_um * (1 + 12 * v_eff), n_radii)
+    shape = (1.0 - 3.0 * v_eff) / v_eff
+    weights = radii ** shape * np.exp(-radii / (r_eff_um * v_eff))       # number density n(r)
+    total = np.zeros_like(mu)
+    norm = 0.0
+    for r, w in zip(radii, weights):
+        x = 2.0 * math.pi * r / wavelength_um
+        qext, qsca, qback, g = miepython.efficiencies_mx(n_water, x)
+        p = miepython.i_unpolarized(n_water, x, mu, norm="one")          # integrates to 1 over the sphere
+        c_sca = math.pi * r * r * qsca * w
+        total += c_sca * p
+        norm += c_sca
+    values = total / norm
+    order = np.argsort(mu)
+    cos_sorted, values = mu[order], values[order]
+    values /= 2.0 * math.pi * np.trapz(values, cos_sorted)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, cos=cos_sorted, values=values)
+    return cos_sorted, values

@@ -1,0 +1,175 @@
+"""Cloud volumes for the renderer: dense sigma and mu grids with an index-to-world transform and brick occupancy.
+
+Any number of volumes are packed into flat arrays so the kernels can take them together.  A volume comes from a
+bake result, or from any ``.vdb`` file with a ``density`` grid (``mu`` is optional and defaults to 1).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .. import bundled
+
+BRICK = 8
+
+
+@dataclass
+class CloudVolume:
+    sigma: np.ndarray           # (nx, ny, nz) float32, 1/m; index (i, j, k) is a voxel centre
+    mu: np.ndarray              # same shape, in [0, 1]
+    index_to_world: np.ndarray  # (4, 4) affine: world = M @ (i, j, k, 1), metres
+    name: str = "volume"
+
+    def world_bounds(self):
+        """Axis-aligned world box (min xyz, max xyz) of the voxels, half a voxel beyond the centres."""
+        n = np.array(self.sigma.shape, float)
+        corners = np.array([[x, y, z, 1.0] for x in (-0.5, n[0] - 0.5) for y in (-0.5, n[1] - 0.5)
+                            for z in (-0.5, n[2] - 0.5)])
+        w = corners @ self.index_to_world.T
+        return w[:, :3].min(axis=0), w[:, :3].max(axis=0)
+
+    def min_voxel_size(self):
+        return float(np.linalg.norm(self.index_to_world[:3, :3], axis=0).min())
+
+
+def from_bake(result):
+    sigma, mu = result.dense()
+    d = result.sky.domain
+    m = np.eye(4)
+    m[:3, :3] *= d.voxel_size
+    m[:3, 3] = np.array(d.origin) + 0.5 * d.voxel_size
+    return CloudVolume(np.ascontiguousarray(sigma), np.ascontiguousarray(mu), m, result.sky.name)
+
+
+def from_vdb(path, world_from_file=None, density_scale=1.0):
+    """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres."""
+    vdb = bundled.openvdb()
+    grids, _ = vdb.readAll(str(path))
+    by_name = {g.name: g for g in grids}
+    if "density" not in by_name:
+        raise ValueError(f"{path}: no 'density' grid (grids: {', '.join(by_name) or 'none'})")
+    density = by_name["density"]
+    if density.activeVoxelCount() == 0:
+        lo, hi = (0, 0, 0), (0, 0, 0)
+    else:
+        lo, hi = density.evalActiveVoxelBoundingBox()
+    dims = tuple(int(b - a) + 1 for a, b in zip(lo, hi))
+    sigma = np.zeros(dims, np.float32)
+    density.copyToArray(sigma, ijk=tuple(int(v) for v in lo))
+    mu = np.ones(dims, np.float32)
+    if "mu" in by_name:
+        mu[:] = 0.0
+        by_name["mu"].copyToArray(mu, ijk=tuple(int(v) for v in lo))
+    t = density.transform
+    o = np.array(t.indexToWorld(tuple(float(v) for v in lo)))
+    m = np.eye(4)
+    for axis in range(3):
+        e = [float(v) for v in lo]
+        e[axis] += 1.0
+        m[:3, axis] = np.array(t.indexToWorld(tuple(e))) - o
+    m[:3, 3] = o
+    if world_from_file is not None:
+        m = np.asarray(world_from_file, float) @ m
+    return CloudVolume(np.clip(sigma * density_scale, 0.0, None), np.clip(mu, 0.0, 1.0), m, str(path))
+
+
+@dataclass
+class PackedVolumes:
+    """Volumes flattened for the kernels."""
+    sigma: np.ndarray       # float32, all volumes one after another
+    mu: np.ndarray
+    occupancy: np.ndarray   # uint8, bricks (dilated by one) with any sigma > 0
+    meta: np.ndarray        # (K, 8) int64: offset, nx, ny, nz, occ offset, bx, by, bz
+    world_to_index: np.ndarray  # (K, 3, 4)
+    box_min: np.ndarray     # union world box
+    box_max: np.ndarray
+    min_voxel: float
+    count: int
+
+
+def pack(volumes):
+    sig, mus, occs, meta, inv = [], [], [], [], []
+    offset = occ_offset = 0
+    for v in volumes:
+        s = np.ascontiguousarray(v.sigma, np.float32)
+        if not np.isfinite(s).all():
+            raise ValueError(f"{v.name}: sigma contains NaN or Inf")
+        nx, ny, nz = s.shape
+        b = [-(-n // BRICK) for n in s.shape]
+        padded = np.zeros([n * BRICK for n in b], np.float32)
+        padded[:nx, :ny, :nz] = s
+        occ = padded.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).max(axis=(1, 3, 5)) > 0
+        dil = occ.copy()
+        for axis in range(3):                      # dilate by one brick so a skip never jumps over a cloud
+            dil |= np.roll(occ, 1, axis) | np.roll(occ, -1, axis)
+            occ = dil.copy()
+        sig.append(s.ravel())
+        mus.append(np.ascontiguousarray(v.mu, np.float32).ravel())
+        occs.append(dil.astype(np.uint8).ravel())
+        meta.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2]))
+        inv.append(np.linalg.inv(v.index_to_world)[:3, :])
+        offset += s.size
+        occ_offset += dil.size
+    if volumes:
+        bounds = [v.world_bounds() for v in volumes]
+        box_min = np.min([b[0] for b in bounds], axis=0)
+        box_max = np.max([b[1] for b in bounds], axis=0)
+        min_voxel = min(v.min_voxel_size() for v in volumes)
+    else:
+        box_min, box_max, min_voxel = np.zeros(3), np.zeros(3), 1.0
+    cat = (lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt))
+    return PackedVolumes(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
+                         np.array(meta, np.int64).reshape(-1, 8), np.array(inv, np.float64).reshape(-1, 3, 4),
+                         np.asarray(box_min, float), np.asarray(box_max, float), min_voxel, len(volumes))
+
+
+@njit(cache=True)
+def sample(sigma, mu, meta, w2i, x, y, z):
+    """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside)."""
+    total = 0.0
+    weighted = 0.0
+    for k in range(meta.shape[0]):
+        m = w2i[k]
+        fi = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
+        fj = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
+        fk = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+        nx, ny, nz = meta[k, 1], meta[k, 2], meta[k, 3]
+        if fi < -1.0 or fj < -1.0 or fk < -1.0 or fi > nx or fj > ny or fk > nz:
+            continue
+        i0, j0, k0 = int(np.floor(fi)), int(np.floor(fj)), int(np.floor(fk))
+        ti, tj, tk = fi - i0, fj - j0, fk - k0
+        base = meta[k, 0]
+        s = 0.0
+        sm = 0.0
+        for c in range(8):
+            di, dj, dk = c & 1, (c >> 1) & 1, (c >> 2) & 1
+            ii, jj, kk = i0 + di, j0 + dj, k0 + dk
+            if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
+                continue
+            w = (ti if di else 1.0 - ti) * (tj if dj else 1.0 - tj) * (tk if dk else 1.0 - tk)
+            idx = base + (ii * ny + jj) * nz + kk
+            v = sigma[idx]
+            s += w * v
+            sm += w * v * mu[idx]
+        total += s
+        weighted += sm
+    return total, (weighted / total if total > 0.0 else 0.0)
+
+
+@njit(cache=True)
+def occupied(occ, meta, w2i, x, y, z):
+    """Whether any volume's (dilated) brick at a world point holds cloud."""
+    for k in range(meta.shape[0]):
+        m = w2i[k]
+        fi = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3] + 0.5
+        fj = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3] + 0.5
+        fk = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3] + 0.5
+        if fi < 0.0 or fj < 0.0 or fk < 0.0:
+            continue
+        bi, bj, bk = int(fi) // BRICK, int(fj) // BRICK, int(fk) // BRICK
+        bx, by, bz = meta[k, 5], meta[k, 6], meta[k, 7]
+        if bi >= bx or bj >= by or bk >= bz:
+            continue
+        if occ[meta[k, 4] + (bi * by + bj) * bz + bk]:
+            return True
+    return False
