@@ -3,17 +3,19 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .core import bake as bake_mod
 from .core import sky as sky_mod
 from .core import vdb
 
 
 class _Progress:
-    def __init__(self, stream):
-        self.stream = stream
+    def __init__(self, stream, verb="baking"):
+        self.stream, self.verb = stream, verb
 
     def __call__(self, fraction, message):
-        self.stream.write(f"\rbaking {fraction * 100:5.1f}%  {message}   ")
+        self.stream.write(f"\r{self.verb} {fraction * 100:5.1f}%  {message}   ")
         self.stream.flush()
 
     def close(self):
@@ -39,8 +41,34 @@ def _bake(args):
     return 0
 
 
+def _render(args):
+    from .core.render import from_sky, image, renderer
+    sky = sky_mod.load(args.sky)
+    scene = from_sky.scene(sky)
+    settings = from_sky.settings(sky, mode=args.mode, quality=args.quality)
+    progress = _Progress(sys.stderr, "rendering") if not args.quiet else None
+    out = renderer.render(scene, settings, args.width, args.height,
+                          progress=(lambda f: progress(f, "")) if progress else None)
+    if progress:
+        progress.close()
+    if not (np.isfinite(out.rgb).all()):
+        raise ValueError("the render produced non-finite values")
+    path = image.write(out, args.output, exposure_ev=sky.render.exposure_ev, irradiance=sky.sun.irradiance)
+    print(f"wrote {path}: {args.width}x{args.height}, {settings.mode} mode, {settings.quality} quality, "
+          f"{out.stats['seconds']:.2f} s", file=sys.stderr)
+    return 0
+
+
+def _positive_int(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def parser():
-    p = argparse.ArgumentParser(prog="python -m addon", description="Multigenre Clouds: bake procedural skies.")
+    p = argparse.ArgumentParser(prog="python -m addon",
+                                description="Multigenre Clouds: bake and render procedural skies.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     b = sub.add_parser("bake", help="bake a sky file to an OpenVDB file (grids density = sigma in 1/m, and mu)",
                        description="Bake a sky file (TOML) to an OpenVDB file with grids 'density' (sigma, 1/m) "
@@ -51,6 +79,18 @@ def parser():
                    help="refuse bakes estimated above this many GiB (default: the sky file's, else 8)")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     b.set_defaults(run=_bake)
+    r = sub.add_parser("render", help="render a sky file with the single-scattering sky-and-cloud renderer",
+                       description="Render a sky file: its genres are baked first, its [[volumes]] .vdb files are "
+                                   "added, and its [camera] and [render] tables set the view and the defaults.")
+    r.add_argument("sky", type=Path, help="sky description file (.toml)")
+    r.add_argument("-o", "--output", type=Path, required=True,
+                   help="output image: .exr (linear radiance, cloud_transmittance, depth) or .png (view transform)")
+    r.add_argument("--width", type=_positive_int, default=960, help="image width in pixels (default 960)")
+    r.add_argument("--height", type=_positive_int, default=540, help="image height in pixels (default 540)")
+    r.add_argument("--mode", choices=("full", "simplified"), help="the paper's full or simplified mode")
+    r.add_argument("--quality", choices=("draft", "default", "high", "reference"), help="quality preset")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
+    r.set_defaults(run=_render)
     return p
 
 
@@ -62,6 +102,9 @@ def main(argv=None):
         return 2
     if args.command == "bake" and args.output.suffix.lower() != ".vdb":
         print(f"error: --output must end in .vdb, got {args.output}", file=sys.stderr)
+        return 2
+    if args.command == "render" and args.output.suffix.lower() not in (".exr", ".png"):
+        print(f"error: --output must end in .exr or .png, got {args.output}", file=sys.stderr)
         return 2
     if args.command == "bake" and args.memory_budget is not None and not args.memory_budget > 0:
         print(f"error: --memory-budget must be above 0, got {args.memory_budget}", file=sys.stderr)

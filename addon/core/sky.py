@@ -89,6 +89,38 @@ class Terrain:
 
 
 @dataclass
+class CameraSpec:
+    type: str = "perspective"            # perspective | equirectangular
+    position: tuple = None               # metres; default: south of the domain, looking north
+    target: tuple = None                 # a point to look at ...
+    rotation_deg: tuple = None           # ... or Blender's XYZ Euler rotation
+    focal_mm: float = 24.0
+    sensor_mm: float = 36.0
+    sensor_fit: str = "AUTO"
+    shift: tuple = (0.0, 0.0)
+    clip: tuple = (0.0, 1.0e7)
+
+
+@dataclass
+class RenderSpec:
+    mode: str = "full"                   # full | simplified
+    quality: str = "default"             # draft | default | high | reference
+    phase: str = "jendersie_deon"
+    droplet_diameter_um: float = 20.0
+    g: float = 0.85
+    atmosphere: bool = True
+    ambient: bool = True
+    ground_albedo: tuple = (0.1, 0.1, 0.1)
+    exposure_ev: float = 0.0
+
+
+@dataclass
+class VolumeRef:
+    path: Path
+    density_scale: float = 1.0           # multiplies the file's density into sigma in 1/m
+
+
+@dataclass
 class Sky:
     name: str = "sky"
     seed: int = 0
@@ -99,6 +131,9 @@ class Sky:
     wind: Wind = field(default_factory=Wind)
     terrain: Terrain = field(default_factory=Terrain)
     memory_budget_gb: float = 8.0
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    render: RenderSpec = field(default_factory=RenderSpec)
+    volumes: list = field(default_factory=list)     # VolumeRef: existing .vdb files rendered with the sky
     source: Path = None             # the file it came from, if any
 
     def layer(self, key):
@@ -153,6 +188,23 @@ class _Table:
         if increasing and not v[0] < v[1]:
             raise SkyFileError(f"{self._name(key)}: the first value must be below the second, got {v!r}")
         return (float(v[0]), float(v[1]))
+
+    def boolean(self, key, default):
+        v = self._get(key, default)
+        if not isinstance(v, bool):
+            raise SkyFileError(f"{self._name(key)}: must be true or false, got {v!r}")
+        return v
+
+    def triple(self, key, default, lo=-math.inf, hi=math.inf):
+        v = self._get(key, default)
+        if v is None:
+            return None
+        if not (isinstance(v, (list, tuple)) and len(v) == 3
+                and all(isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in v)):
+            raise SkyFileError(f"{self._name(key)}: must be three numbers [x, y, z], got {v!r}")
+        if any(e < lo or e > hi for e in v):
+            raise SkyFileError(f"{self._name(key)}: values must be from {lo:g} to {hi:g}, got {v!r}")
+        return tuple(float(e) for e in v)
 
     def string(self, key, default, choices=None):
         v = self._get(key, default)
@@ -214,12 +266,58 @@ def from_dict(data, base_dir=Path(".")):
     bake = root.sub("bake")
     sky.memory_budget_gb = bake.number("memory_budget_gb", 8.0, 0.0, open_lo=True)
     bake.done()
+    sky.camera = _camera(root.sub("camera"))
+    sky.render = _render(root.sub("render"))
+    volumes = root._get("volumes", [])
+    if not isinstance(volumes, list):
+        raise SkyFileError(f"volumes: must be an array of tables ([[volumes]]), got {volumes!r}")
+    for n, entry in enumerate(volumes):
+        v = _Table(entry, f"volumes[{n}]", root.base_dir)
+        sky.volumes.append(VolumeRef(path=v.file("path"), density_scale=v.number("density_scale", 1.0, 0.0)))
+        v.done()
     genres_table = root.sub("genres")
     for key in genres_table.table:
         sky.genres.append(_genre(genres_table.sub(key), key))
     genres_table.done()
     root.done()
     return sky
+
+
+def _camera(t):
+    c = CameraSpec(
+        type=t.string("type", "perspective", ("perspective", "equirectangular")),
+        position=t.triple("position", None, -1e7, 1e7),
+        target=t.triple("target", None, -1e7, 1e7),
+        rotation_deg=t.triple("rotation_deg", None, -3600.0, 3600.0),
+        focal_mm=t.number("focal_mm", 24.0, 0.0, 10000.0, open_lo=True),
+        sensor_mm=t.number("sensor_mm", 36.0, 0.0, 1000.0, open_lo=True),
+        sensor_fit=t.string("sensor_fit", "AUTO", ("AUTO", "HORIZONTAL", "VERTICAL")),
+        shift=t.pair("shift", [0.0, 0.0], -10.0, 10.0),
+        clip=t.pair("clip", [0.0, 1.0e7], 0.0, 1.0e9, increasing=True),
+    )
+    if c.target is not None and c.rotation_deg is not None:
+        raise SkyFileError(f"{t.where}: give either target or rotation_deg, not both")
+    if c.target is not None and c.position is not None and c.target == c.position:
+        raise SkyFileError(f"{t.where}.target: must differ from the camera position")
+    t.done()
+    return c
+
+
+def _render(t):
+    from .render import phase
+    r = RenderSpec(
+        mode=t.string("mode", "full", ("full", "simplified")),
+        quality=t.string("quality", "default", ("draft", "default", "high", "reference")),
+        phase=t.string("phase", "jendersie_deon", tuple(phase.KIND_NAMES)),
+        droplet_diameter_um=t.number("droplet_diameter_um", 20.0, 5.0, 50.0),
+        g=t.number("g", 0.85, -0.999, 0.999),
+        atmosphere=t.boolean("atmosphere", True),
+        ambient=t.boolean("ambient", True),
+        ground_albedo=t.triple("ground_albedo", (0.1, 0.1, 0.1), 0.0, 1.0),
+        exposure_ev=t.number("exposure_ev", 0.0, -30.0, 30.0),
+    )
+    t.done()
+    return r
 
 
 def _domain(t):

@@ -17,6 +17,7 @@ from . import volumes as vol
 from ..genres import DATA_DIR
 
 MODES = ("full", "simplified")
+MAX_SHADOW_NODES = 24_000_000
 
 
 @functools.cache
@@ -96,6 +97,15 @@ class RenderSettings:
     ground: bool = True
     sun_disk: bool = True
     ground_albedo: tuple = (0.1, 0.1, 0.1)
+    preset_overrides: dict = field(default_factory=dict)   # replace entries of the quality preset (tests, studies)
+
+    def preset(self):
+        preset = dict(quality_presets()[self.quality])
+        unknown = set(self.preset_overrides) - set(preset)
+        if unknown:
+            raise ValueError(f"unknown quality settings {sorted(unknown)} (known: {', '.join(preset)})")
+        preset.update(self.preset_overrides)
+        return preset
 
     def check(self):
         if self.mode not in MODES:
@@ -184,12 +194,16 @@ def precompute(scene, settings, packed, st, preset):
     shadow, s_lo, s_hi = np.ones((2, 2, 2), np.float32), np.zeros(3), np.ones(3)
     if packed.count and not preset["exact_shadows"] and st[it.S_CLOUDS]:
         size = packed.box_max - packed.box_min
-        cell = preset["shadow_voxels"] * packed.min_voxel
-        dims = tuple(int(min(384, max(2, math.ceil(s / cell) + 1))) for s in size)
+        cells = preset["shadow_voxels"] * packed.axis_voxel            # per world axis
+        dims = [max(2, math.ceil(s / c) + 1) for s, c in zip(size, cells)]
+        scale = (np.prod(dims) / MAX_SHADOW_NODES) ** (1.0 / 3.0)
+        if scale > 1.0:                                                # keep the table within memory
+            dims = [max(2, int(d / scale)) for d in dims]
         shadow = np.ones(dims, np.float32)
         s_lo, s_hi = packed.box_min.copy(), packed.box_max.copy()
+        step = 0.5 * preset["shadow_voxels"] * packed.min_voxel
         it.build_shadow(shadow, s_lo, s_hi, sun, packed.sigma, packed.mu, packed.occupancy, packed.meta,
-                        packed.world_to_index, packed.box_min, packed.box_max, 0.5 * cell, st[it.S_SKIP_STEP])
+                        packed.world_to_index, packed.box_min, packed.box_max, step, st[it.S_SKIP_STEP])
     return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, s_lo, s_hi
 
 
@@ -199,7 +213,7 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
     settings.check()
     if width < 1 or height < 1:
         raise ValueError(f"image size must be at least 1 x 1, got {width} x {height}")
-    preset = quality_presets()[settings.quality]
+    preset = settings.preset()
     t0 = time.perf_counter()
     packed = vol.pack(scene.volumes if settings.clouds else [])
     st = _settings_vector(settings, preset, packed)

@@ -31,6 +31,10 @@ class CloudVolume:
     def min_voxel_size(self):
         return float(np.linalg.norm(self.index_to_world[:3, :3], axis=0).min())
 
+    def axis_voxel_size(self):
+        """World extent of one voxel along x, y and z."""
+        return np.abs(self.index_to_world[:3, :3]).sum(axis=1)
+
 
 def from_bake(result):
     sigma, mu = result.dense()
@@ -85,6 +89,7 @@ class PackedVolumes:
     box_max: np.ndarray
     min_voxel: float
     count: int
+    axis_voxel: np.ndarray = None   # finest voxel extent along each world axis
 
 
 def pack(volumes):
@@ -115,12 +120,14 @@ def pack(volumes):
         box_min = np.min([b[0] for b in bounds], axis=0)
         box_max = np.max([b[1] for b in bounds], axis=0)
         min_voxel = min(v.min_voxel_size() for v in volumes)
+        axis_voxel = np.min([v.axis_voxel_size() for v in volumes], axis=0)
     else:
-        box_min, box_max, min_voxel = np.zeros(3), np.zeros(3), 1.0
+        box_min, box_max, min_voxel, axis_voxel = np.zeros(3), np.zeros(3), 1.0, np.ones(3)
     cat = (lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt))
     return PackedVolumes(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
                          np.array(meta, np.int64).reshape(-1, 8), np.array(inv, np.float64).reshape(-1, 3, 4),
-                         np.asarray(box_min, float), np.asarray(box_max, float), min_voxel, len(volumes))
+                         np.asarray(box_min, float), np.asarray(box_max, float), min_voxel, len(volumes),
+                         axis_voxel)
 
 
 @njit(cache=True)

@@ -1,0 +1,221 @@
+"""The renderer: analytic single scattering, convergence, phase normalisation, and stress."""
+import math
+
+import numpy as np
+import pytest
+
+from addon.core.render import atmosphere as atm
+from addon.core.render import phase as ph
+from addon.core.render import renderer as R
+from addon.core.render import volumes as V
+
+
+def slab_volume(sigma, z0, depth, dz=2.0, horizontal=20000.0, n_xy=8):
+    """A homogeneous slab between z0 and z0 + depth, wide enough to be infinite for the test."""
+    nz = int(round(depth / dz)) + 4
+    s = np.zeros((n_xy, n_xy, nz), np.float32)
+    s[:, :, 2:nz - 2] = sigma
+    m = np.diag([horizontal, horizontal, dz, 1.0])
+    # Voxel centres at z0 + (k - 2 + 0.5) dz: the trilinear ramps at both faces are centred on z0 and z0 + depth.
+    m[:3, 3] = (-horizontal * (n_xy - 1) / 2, -horizontal * (n_xy - 1) / 2, z0 + (0.5 - 2) * dz)
+    return V.CloudVolume(s, np.ones_like(s), m, "slab")
+
+
+def clouds_only(**kw):
+    return R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, **kw)
+
+
+def render_centre(volume, camera, sun, settings, size=1):
+    out = R.render(R.RenderScene(camera, sun, [volume]), settings, size, size)
+    return out.rgb[size // 2, size // 2], out
+
+
+SIGMA, DEPTH, Z0 = 0.004, 500.0, 2000.0
+ELEVATION, G = 60.0, 0.5
+
+
+def _analytic(from_below):
+    mu_s = math.sin(math.radians(ELEVATION))
+    # Scattering angle between the sunlight and the ray towards the camera.
+    cos_theta = mu_s if from_below else -mu_s
+    p = ph.henyey_greenstein(cos_theta, G)
+    if from_below:
+        k = SIGMA * (1.0 - 1.0 / mu_s)
+        return SIGMA * p * math.exp(-SIGMA * DEPTH / mu_s) * (1.0 - math.exp(-k * DEPTH)) / k
+    k = SIGMA * (1.0 + 1.0 / mu_s)
+    return SIGMA * p * (1.0 - math.exp(-k * DEPTH)) / k
+
+
+@pytest.mark.parametrize("from_below", [True, False], ids=["below", "above"])
+@pytest.mark.parametrize("quality", ["reference", "high", "default"])
+def test_homogeneous_slab_matches_the_analytic_solution(from_below, quality):
+    vol = slab_volume(SIGMA, Z0, DEPTH)
+    z = Z0 - 300.0 if from_below else Z0 + DEPTH + 300.0
+    target = (0.0, 0.0, z + (1.0 if from_below else -1.0))
+    camera = R.Camera.look_at((0.0, 0.0, z), target, focal_mm=500.0)
+    sun = R.Sun(ELEVATION, 30.0, irradiance=1.0)
+    settings = clouds_only(quality=quality, phase=ph.Phase("henyey_greenstein", g=G))
+    rgb, out = render_centre(vol, camera, sun, settings)
+    expected = _analytic(from_below)
+    assert rgb == pytest.approx(np.full(3, expected), rel=5e-3)
+    assert out.transmittance[0, 0] == pytest.approx(math.exp(-SIGMA * DEPTH), rel=5e-3)
+
+
+@pytest.mark.parametrize("impact", [0.0, 500.0, 800.0])
+def test_optical_depth_through_a_homogeneous_sphere(impact):
+    radius, h, sigma = 1000.0, 10.0, 1.0e-3
+    n = int(2 * radius / h) + 5
+    c = (np.arange(n) - (n - 1) / 2) * h
+    x, y, z = np.meshgrid(c, c, c, indexing="ij")
+    # Anti-aliased voxelisation: each voxel holds the share of its width inside the sphere.
+    r = np.sqrt(x * x + y * y + z * z)
+    s = (sigma * np.clip((radius - r) / h + 0.5, 0.0, 1.0)).astype(np.float32)
+    m = np.diag([h, h, h, 1.0])
+    m[:3, 3] = (c[0], c[0], 5000.0 + c[0])
+    vol = V.CloudVolume(s, np.ones_like(s), m, "sphere")
+    camera = R.Camera.look_at((-5000.0, impact, 5000.0), (0.0, impact, 5000.0), focal_mm=5000.0)
+    _, out = render_centre(vol, camera, R.Sun(45, 0), clouds_only(quality="reference"))
+    chord = 2.0 * math.sqrt(radius ** 2 - impact ** 2)
+    assert -math.log(out.transmittance[0, 0]) == pytest.approx(sigma * chord, rel=5e-3)
+
+
+def test_error_decreases_as_the_step_shrinks():
+    vol = slab_volume(SIGMA, Z0, DEPTH)
+    camera = R.Camera.look_at((0.0, 0.0, Z0 - 300.0), (0.0, 0.0, Z0), focal_mm=500.0)
+    sun = R.Sun(ELEVATION, 30.0)
+    expected = _analytic(True)
+    errors = []
+    for step in (64.0, 16.0, 4.0, 1.0):         # in voxels of 2 m
+        settings = clouds_only(quality="reference", phase=ph.Phase("henyey_greenstein", g=G),
+                               preset_overrides={"cloud_step_voxels": step})
+        rgb, _ = render_centre(vol, camera, sun, settings)
+        errors.append(abs(rgb[1] - expected) / expected)
+    assert errors[0] > errors[1] > errors[2] > errors[3]
+    assert errors[3] < 5e-3
+
+
+@pytest.mark.parametrize("name", ["isotropic", "henyey_greenstein", "two_lobe_hg", "cornette_shanks",
+                                  "jendersie_deon", "rayleigh", "mie"])
+def test_every_phase_function_integrates_to_one(name):
+    assert ph.sphere_integral(ph.Phase(name)) == pytest.approx(1.0, abs=1e-4)
+
+
+@pytest.mark.parametrize("diameter", [5.0, 10.0, 20.0, 50.0])
+def test_jendersie_deon_fit_is_normalised_for_every_diameter(diameter):
+    assert ph.sphere_integral(ph.Phase("jendersie_deon", diameter_um=diameter)) == pytest.approx(1.0, abs=1e-4)
+
+
+def test_bad_phase_parameters_are_rejected():
+    with pytest.raises(ValueError, match="diameter"):
+        ph.Phase("jendersie_deon", diameter_um=200.0)
+    with pytest.raises(ValueError, match="g must"):
+        ph.Phase("henyey_greenstein", g=1.0)
+    with pytest.raises(ValueError, match="one of"):
+        ph.Phase("kokhanovsky")
+
+
+def test_mie_reference_is_forward_peaked_like_a_cloud():
+    cos, values = ph.mie_table()
+    g = 2 * math.pi * np.trapz(values * cos, cos)
+    assert 0.84 < g < 0.89                      # asymmetry of water clouds in the visible
+    assert values[-1] > 100 * values[len(values) // 2]
+
+
+def test_transmittance_table_agrees_with_ray_marching():
+    lut = atm.transmittance_lut()
+    rng = np.random.default_rng(3)
+    a, b = np.empty(3), np.empty(3)
+    worst = 0.0
+    for _ in range(200):
+        h = rng.uniform(0, 60000)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        atm.lut_transmittance(lut, 0.0, 0.0, h, d[0], d[1], d[2], a)
+        atm.transmittance_to_space(0.0, 0.0, h, d[0], d[1], d[2], 2000, b)
+        if d[2] > -0.05:                        # away from the horizon's sharp edge
+            worst = max(worst, np.abs(a - b).max())
+    assert worst < 2e-3
+
+
+def test_camera_centre_ray_looks_down_minus_z_of_its_rotation():
+    from addon.core.render import integrator as it
+    cam = R.Camera.look_at((0, 0, 0), (0, 10, 0))
+    d = it.camera_ray(cam.vector(101, 51), 101, 51, 50, 25)
+    assert d == pytest.approx((0.0, 1.0, 0.0), abs=1e-9)
+    # Top-right pixel is to the right (+x) and up (+z) when looking along +y.
+    d = it.camera_ray(cam.vector(101, 51), 101, 51, 100, 50)
+    assert d[0] > 0 and d[2] > 0
+
+
+def test_equirectangular_covers_the_sphere():
+    from addon.core.render import integrator as it
+    cam = R.Camera(type="equirectangular").vector(64, 32)
+    dirs = np.array([it.camera_ray(cam, 64, 32, i, j) for j in range(32) for i in range(64)])
+    assert np.allclose(np.linalg.norm(dirs, axis=1), 1.0)
+    assert dirs[:, 1].min() < -0.99 and dirs[:, 1].max() > 0.99
+
+
+def _random_clouds(sigma):
+    rng = np.random.default_rng(0)
+    s = (rng.random((24, 24, 12)) * sigma).astype(np.float32)
+    m = np.diag([400.0, 400.0, 200.0, 1.0])
+    m[:3, 3] = (-4800.0, -4800.0, 800.0)
+    return V.CloudVolume(s, rng.random(s.shape).astype(np.float32), m, "random")
+
+
+@pytest.mark.parametrize("case", ["sun_below_horizon", "grazing", "camera_at_0m", "camera_at_50km",
+                                  "ray_500km", "sigma_1e-9", "sigma_10", "empty"])
+@pytest.mark.parametrize("mode", ["full", "simplified"])
+def test_stress_gives_finite_radiance_and_bounded_transmittance(case, mode):
+    sun = R.Sun(-10.0 if case == "sun_below_horizon" else 25.0, 100.0)
+    position, target = (0.0, -9000.0, 300.0), (0.0, 0.0, 1500.0)
+    if case == "grazing":
+        target = (0.0, 10000.0, 300.0)
+    elif case == "camera_at_0m":
+        position = (0.0, -9000.0, 0.0)
+    elif case == "camera_at_50km":
+        position, target = (0.0, -9000.0, 50000.0), (0.0, 0.0, 0.0)
+    elif case == "ray_500km":
+        position, target = (0.0, -9000.0, 50000.0), (0.0, 100000.0, 50000.0)
+    sigma = {"sigma_1e-9": 1e-9, "sigma_10": 10.0}.get(case, 0.08)
+    volumes = [] if case == "empty" else [_random_clouds(sigma)]
+    scene = R.RenderScene(R.Camera.look_at(position, target, focal_mm=18.0), sun, volumes)
+    out = R.render(scene, R.RenderSettings(mode=mode, quality="draft"), 24, 16)
+    assert np.isfinite(out.rgb).all() and out.rgb.min() >= 0.0
+    assert out.transmittance.min() >= 0.0 and out.transmittance.max() <= 1.0
+    assert not np.isnan(out.depth).any()
+
+
+def test_switches_turn_media_off():
+    scene = R.RenderScene(R.Camera.look_at((0, -9000, 300), (0, 0, 1500)), R.Sun(30, 120), [_random_clouds(0.05)])
+    full = R.render(scene, R.RenderSettings(quality="draft"), 16, 12)
+    no_air = R.render(scene, R.RenderSettings(quality="draft", atmosphere=False, ground=False, sun_disk=False),
+                      16, 12)
+    nothing = R.render(scene, R.RenderSettings(quality="draft", atmosphere=False, ground=False, sun_disk=False,
+                                               clouds=False), 16, 12)
+    assert full.rgb.mean() > no_air.rgb.mean() > 0.0
+    assert nothing.rgb.max() == 0.0 and nothing.transmittance.min() == 1.0
+
+
+def test_simplified_mode_drops_cloud_shadows_on_the_air():
+    # Camera under a thick deck looking at the horizon: in full mode the air under the deck is in shadow.
+    s = np.full((16, 16, 8), 0.05, np.float32)
+    m = np.diag([40000.0, 40000.0, 100.0, 1.0])
+    m[:3, 3] = (-300000.0, -300000.0, 2000.0)
+    scene = R.RenderScene(R.Camera.look_at((0, 0, 100), (0, 1000, 100)), R.Sun(60, 0),
+                          [V.CloudVolume(s, np.ones_like(s), m)])
+    full = R.render(scene, R.RenderSettings(mode="full", quality="draft", ground=False), 8, 8)
+    simple = R.render(scene, R.RenderSettings(mode="simplified", quality="draft", ground=False), 8, 8)
+    assert simple.rgb.mean() > 1.5 * full.rgb.mean()
+
+
+def test_bad_settings_are_rejected():
+    scene = R.RenderScene(R.Camera(), R.Sun(), [])
+    with pytest.raises(ValueError, match="mode"):
+        R.render(scene, R.RenderSettings(mode="fast"), 4, 4)
+    with pytest.raises(ValueError, match="quality"):
+        R.render(scene, R.RenderSettings(quality="ultra"), 4, 4)
+    with pytest.raises(ValueError, match="image size"):
+        R.render(scene, R.RenderSettings(), 0, 4)
+    with pytest.raises(ValueError, match="unknown quality settings"):
+        R.render(scene, R.RenderSettings(preset_overrides={"steps": 3}), 4, 4)
