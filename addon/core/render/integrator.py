@@ -18,9 +18,11 @@ from . import phase as ph
 from . import volumes as vol
 
 # Indices of the settings vector.
-(S_CLOUD_STEP, S_GROWTH, S_ATM_STEPS, S_T_MIN, S_FULL, S_AMBIENT, S_CLOUDS, S_ATMOSPHERE, S_EXACT_SHADOW,
- S_SHADOW_STEP, S_GROUND, S_SKIP_STEP, S_SUN_DISK) = range(13)
-N_SETTINGS = 13
+(S_CLOUD_STEP, S_GROWTH, S_ATM_STEPS, S_T_MIN, S_FULL, S_AMBIENT, S_CLOUDS, S_ATMOSPHERE, S_EXACT_AIR_SHADOW,
+ S_SHADOW_STEP, S_GROUND, S_SKIP_STEP, S_SUN_DISK, S_EXACT_CLOUD_SHADOW, S_EXACT_GROUND_SHADOW) = range(15)
+N_SETTINGS = 15
+# Secondary rays stop once the optical depth passes this (transmittance below 1e-6).
+TAU_MAX = 14.0
 
 # Indices of the camera vector.
 (C_POS, C_ROT, C_TYPE, C_SCALE, C_SHIFT_X, C_SHIFT_Y, C_FIT, C_CLIP_START, C_CLIP_END) = (0, 3, 12, 13, 14, 15, 16,
@@ -82,35 +84,40 @@ def cloud_optical_depth(px, py, pz, dx, dy, dz, sig, mus, occ, meta, w2i, lo, hi
     tau = 0.0
     while t < t1:
         x, y, z = px + t * dx, py + t * dy, pz + t * dz
-        if not vol.occupied(occ, meta, w2i, x, y, z):
-            t += skip_step
+        inside, skip = vol.brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz)
+        if not inside:
+            t += skip + 1e-6 * skip_step
             continue
         dt = min(step, t1 - t)
         s, _ = vol.sample(sig, mus, meta, w2i, px + (t + 0.5 * dt) * dx, py + (t + 0.5 * dt) * dy,
                           pz + (t + 0.5 * dt) * dz)
         tau += s * dt
+        if tau > TAU_MAX:
+            break
         t += dt
     return tau
 
 
+# The shadow volume lives in light space: axes u and v across the sun's rays, w along them towards the sun.
+# frame = (u0, v0, w0, cell, step, U, V, W): node (i, j, k) is at (u0 + i cell) U + (v0 + j cell) V + (w0 + k step) W.
+N_FRAME = 14
+
+
 @njit(cache=True)
-def shadow_lookup(shadow, s_lo, s_hi, x, y, z, sx, sy, sz):
-    """Cloud transmittance towards the sun from the shadow volume; points outside it take the value where their
-    sun ray enters it (1 if it never does)."""
-    if not (s_lo[0] <= x <= s_hi[0] and s_lo[1] <= y <= s_hi[1] and s_lo[2] <= z <= s_hi[2]):
-        t0, t1 = ray_box(x, y, z, sx, sy, sz, s_lo, s_hi)
-        if t1 <= 0.0 or t0 > t1:
-            return 1.0
-        t = max(t0, 0.0)
-        x, y, z = x + t * sx, y + t * sy, z + t * sz
-    nx, ny, nz = shadow.shape
-    fi = (x - s_lo[0]) / (s_hi[0] - s_lo[0]) * (nx - 1)
-    fj = (y - s_lo[1]) / (s_hi[1] - s_lo[1]) * (ny - 1)
-    fk = (z - s_lo[2]) / (s_hi[2] - s_lo[2]) * (nz - 1)
-    fi = min(max(fi, 0.0), nx - 1.000001)
-    fj = min(max(fj, 0.0), ny - 1.000001)
-    fk = min(max(fk, 0.0), nz - 1.000001)
-    i0, j0, k0 = int(fi), int(fj), int(fk)
+def shadow_lookup(shadow, frame, x, y, z):
+    """Cloud transmittance towards the sun from the light-space shadow volume (1 outside it, on the sun's side
+    or beside it; points beyond it, away from the sun, take the full depth of their column)."""
+    nu, nv, nw = shadow.shape
+    pu = x * frame[5] + y * frame[6] + z * frame[7]
+    pv = x * frame[8] + y * frame[9] + z * frame[10]
+    pw = x * frame[11] + y * frame[12] + z * frame[13]
+    fi = (pu - frame[0]) / frame[3]
+    fj = (pv - frame[1]) / frame[3]
+    fk = (pw - frame[2]) / frame[4]
+    if fi < 0.0 or fj < 0.0 or fi > nu - 1 or fj > nv - 1 or fk >= nw - 1:
+        return 1.0
+    fk = max(fk, 0.0)
+    i0, j0, k0 = min(int(fi), nu - 2), min(int(fj), nv - 2), min(int(fk), nw - 2)
     ti, tj, tk = fi - i0, fj - j0, fk - k0
     v = 0.0
     for c in range(8):
@@ -121,28 +128,38 @@ def shadow_lookup(shadow, s_lo, s_hi, x, y, z, sx, sy, sz):
 
 
 @njit(parallel=True, cache=True)
-def build_shadow(shadow, s_lo, s_hi, sun, sig, mus, occ, meta, w2i, lo, hi, step, skip_step):
-    """Cloud transmittance towards the sun at every node of the shadow volume."""
-    nx, ny, nz = shadow.shape
-    for n in prange(nx * ny * nz):
-        i, rem = n // (ny * nz), n % (ny * nz)
-        j, k = rem // nz, rem % nz
-        x = s_lo[0] + (s_hi[0] - s_lo[0]) * i / max(nx - 1, 1)
-        y = s_lo[1] + (s_hi[1] - s_lo[1]) * j / max(ny - 1, 1)
-        z = s_lo[2] + (s_hi[2] - s_lo[2]) * k / max(nz - 1, 1)
-        tau = cloud_optical_depth(x, y, z, sun[0], sun[1], sun[2], sig, mus, occ, meta, w2i, lo, hi, step,
-                                  skip_step)
-        shadow[i, j, k] = math.exp(-tau)
+def build_shadow(shadow, frame, sig, mus, occ, meta, w2i):
+    """Fill the light-space shadow volume: each column is one sun ray, integrated from its sunward end."""
+    nu, nv, nw = shadow.shape
+    step = frame[4]
+    for col in prange(nu * nv):
+        i, j = col // nv, col % nv
+        cu = frame[0] + i * frame[3]
+        cv = frame[1] + j * frame[3]
+        bx = cu * frame[5] + cv * frame[8]
+        by = cu * frame[6] + cv * frame[9]
+        bz = cu * frame[7] + cv * frame[10]
+        tau = 0.0
+        shadow[i, j, nw - 1] = 1.0
+        for k in range(nw - 2, -1, -1):
+            w = frame[2] + (k + 0.5) * step
+            x, y, z = bx + w * frame[11], by + w * frame[12], bz + w * frame[13]
+            if vol.occupied(occ, meta, w2i, x, y, z):
+                s, _ = vol.sample(sig, mus, meta, w2i, x, y, z)
+                tau += s * step
+            shadow[i, j, k] = math.exp(-tau)
 
 
 @njit(cache=True)
-def _sun_cloud_transmittance(x, y, z, sun, st, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi):
+def _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, exact_setting):
+    """Cloud transmittance towards the sun: an exact secondary ray, or the shadow volume (cloud, air and ground
+    samples each have their own setting, ``exact_setting``)."""
     if st[S_CLOUDS] == 0.0 or meta.shape[0] == 0:
         return 1.0
-    if st[S_EXACT_SHADOW] != 0.0:
+    if st[exact_setting] != 0.0:
         return math.exp(-cloud_optical_depth(x, y, z, sun[0], sun[1], sun[2], sig, mus, occ, meta, w2i, lo, hi,
                                              st[S_SHADOW_STEP], st[S_SKIP_STEP]))
-    return shadow_lookup(shadow, s_lo, s_hi, x, y, z, sun[0], sun[1], sun[2])
+    return shadow_lookup(shadow, frame, x, y, z)
 
 
 @njit(cache=True)
@@ -151,43 +168,51 @@ def _atm_sun(lut, x, y, z, sun, out):
     atm.lut_transmittance(lut, x, y, z, sun[0], sun[1], sun[2], out)
 
 
+# Layout of the per-ray scratch vector: Rayleigh scattering, extinction, sun transmittance of the air (RGB each),
+# then the Mie scattering, the distance where the air was last evaluated, and the ray's phase values.
+SC_SCAT_R, SC_EXT, SC_T_SUN, SC_SCAT_M, SC_AIR_AT, SC_P_R, SC_P_M, SC_P_CL = 0, 3, 6, 9, 10, 11, 12, 13
+N_SCRATCH = 14
+# Within clouds the air's coefficients are re-evaluated only after this distance (they vary over kilometres).
+AIR_REUSE_M = 250.0
+
+
 @njit(cache=True)
-def _step(ox, oy, oz, dx, dy, dz, t, dt, cos_theta, sun, sun_e, st, lut, phase_kind, phase_prm, phase_cos,
-          phase_val, l_sun_cl, ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, in_clouds,
-          radiance, trans, scratch):
+def _air(x, y, z, sun, lut, scratch):
+    scratch[SC_SCAT_M] = atm.coefficients(atm.altitude(x, y, z), scratch[SC_SCAT_R:SC_SCAT_R + 3],
+                                          scratch[SC_EXT:SC_EXT + 3])
+    _atm_sun(lut, x, y, z, sun, scratch[SC_T_SUN:SC_T_SUN + 3])
+
+
+@njit(cache=True)
+def _step(ox, oy, oz, dx, dy, dz, t, dt, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame, sig, mus,
+          occ, meta, w2i, lo, hi, in_clouds, radiance, trans, scratch):
     """One energy-conserving step of length dt, coefficients at its midpoint.  Returns the cloud sigma there."""
     tm = t + 0.5 * dt
     x, y, z = ox + tm * dx, oy + tm * dy, oz + tm * dz
-    scat_r = scratch[0:3]
-    ext = scratch[3:6]
-    t_sun = scratch[6:9]
     sigma_cl = 0.0
     mu = 0.0
     if in_clouds and st[S_CLOUDS] != 0.0:
         sigma_cl, mu = vol.sample(sig, mus, meta, w2i, x, y, z)
+    air = st[S_ATMOSPHERE] != 0.0
     t_cl_sun = 1.0
-    need_cloud_sun = sigma_cl > 0.0 or (st[S_FULL] != 0.0 and st[S_ATMOSPHERE] != 0.0)
-    if need_cloud_sun:
-        t_cl_sun = _sun_cloud_transmittance(x, y, z, sun, st, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi)
-    if st[S_ATMOSPHERE] != 0.0:
-        scat_m = atm.coefficients(atm.altitude(x, y, z), scat_r, ext)
-        _atm_sun(lut, x, y, z, sun, t_sun)
-        p_r = ph.rayleigh(cos_theta)
-        p_m = ph.cornette_shanks(cos_theta, atm.MIE_G)
-        shadow_air = t_cl_sun if st[S_FULL] != 0.0 else 1.0
-    else:
-        scat_m = 0.0
-        for c in range(3):
-            scat_r[c] = 0.0
-            ext[c] = 0.0
-            t_sun[c] = 0.0
-        p_r = p_m = shadow_air = 0.0
-    p_cl = ph.evaluate(phase_kind, phase_prm, phase_cos, phase_val, cos_theta) if sigma_cl > 0.0 else 0.0
+    if sigma_cl > 0.0 or (air and st[S_FULL] != 0.0):
+        t_cl_sun = _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, lo, hi,
+                                            S_EXACT_CLOUD_SHADOW if sigma_cl > 0.0 else S_EXACT_AIR_SHADOW)
+    if air and (not in_clouds or abs(tm - scratch[SC_AIR_AT]) > AIR_REUSE_M):
+        _air(x, y, z, sun, lut, scratch)
+        scratch[SC_AIR_AT] = tm
+    shadow_air = t_cl_sun if st[S_FULL] != 0.0 else 1.0
     amb = st[S_AMBIENT] * mu
+    p_r, p_m, p_cl = scratch[SC_P_R], scratch[SC_P_M], scratch[SC_P_CL]
     for c in range(3):
-        source = (scat_r[c] * p_r + scat_m * p_m) * t_sun[c] * shadow_air * sun_e[c]
+        source = 0.0
+        ext = 0.0
+        if air:
+            source = ((scratch[SC_SCAT_R + c] * p_r + scratch[SC_SCAT_M] * p_m) * scratch[SC_T_SUN + c]
+                      * shadow_air * sun_e[c])
+            ext = scratch[SC_EXT + c]
         source += sigma_cl * (p_cl * t_cl_sun * l_sun_cl[c] + amb * ambient[c])
-        sigma_t = ext[c] + sigma_cl
+        sigma_t = ext + sigma_cl
         tau = sigma_t * dt
         if tau > 1e-12:
             step_t = math.exp(-tau)
@@ -201,19 +226,19 @@ def _step(ox, oy, oz, dx, dy, dz, t, dt, cos_theta, sun, sun_e, st, lut, phase_k
 
 
 @njit(cache=True)
-def _march_air(ox, oy, oz, dx, dy, dz, t0, t1, steps, cos_theta, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl,
-               ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
+def _march_air(ox, oy, oz, dx, dy, dz, t0, t1, steps, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
+               sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
     if t1 <= t0:
         return
     dt = (t1 - t0) / steps
     for n in range(steps):
-        _step(ox, oy, oz, dx, dy, dz, t0 + n * dt, dt, cos_theta, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl,
-              ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, False, radiance, trans, scratch)
+        _step(ox, oy, oz, dx, dy, dz, t0 + n * dt, dt, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
+              sig, mus, occ, meta, w2i, lo, hi, False, radiance, trans, scratch)
 
 
 @njit(cache=True)
 def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl, ambient,
-          ground, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
+          ground, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
     """Radiance along one ray into radiance[0:3]; trans[0:3] the total and trans[3] the cloud transmittance.
     Returns the distance to the first surface or to where the clouds became opaque (inf if none)."""
     for c in range(3):
@@ -221,6 +246,11 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
         trans[c] = 1.0
     trans[3] = 1.0
     cos_theta = dx * sun[0] + dy * sun[1] + dz * sun[2]
+    # The scattering angle is the same all along the ray: the phase functions are evaluated once.
+    scratch[SC_P_R] = ph.rayleigh(cos_theta)
+    scratch[SC_P_M] = ph.cornette_shanks(cos_theta, atm.MIE_G)
+    scratch[SC_P_CL] = ph.evaluate(pk, pp, pc, pv, cos_theta)
+    scratch[SC_AIR_AT] = -math.inf
     # Where the ray is inside the atmosphere, and where it meets the ground.
     a0, a1 = atm.ray_sphere(ox, oy, oz, dx, dy, dz, atm.R_TOP)
     g0, g1 = atm.ray_sphere(ox, oy, oz, dx, dy, dz, atm.R_GROUND)
@@ -242,37 +272,34 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
     total = max(t_end - t_start, 1e-9)
     if c0 < c1:
         n0 = max(2, int(math.ceil(atm_steps * (c0 - t_start) / total)))
-        _march_air(ox, oy, oz, dx, dy, dz, t_start, c0, n0, cos_theta, sun, sun_e, st, lut, pk, pp, pc, pv,
-                   l_sun_cl, ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
+        _march_air(ox, oy, oz, dx, dy, dz, t_start, c0, n0, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
+                   sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
         t = c0
         opaque_at = math.inf
         while t < c1:
             if max(trans[0], trans[1], trans[2]) < st[S_T_MIN]:
                 break
             x, y, z = ox + t * dx, oy + t * dy, oz + t * dz
-            if vol.occupied(occ, meta, w2i, x, y, z):
+            inside, skip = vol.brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz)
+            if inside:
                 dt = st[S_CLOUD_STEP] * (1.0 + st[S_GROWTH] * t)
-                inside = True
             else:
-                dt = st[S_SKIP_STEP]
-                inside = False
+                dt = skip + 1e-6 * st[S_SKIP_STEP]       # exactly to the next brick boundary
             dt = min(dt, c1 - t)
-            _step(ox, oy, oz, dx, dy, dz, t, dt, cos_theta, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl,
-                  ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, inside, radiance, trans, scratch)
+            _step(ox, oy, oz, dx, dy, dz, t, dt, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame, sig,
+                  mus, occ, meta, w2i, lo, hi, inside, radiance, trans, scratch)
             if opaque_at == math.inf and trans[3] < 0.5:
                 opaque_at = t + dt
             t += dt
         depth = min(depth, opaque_at)
         if max(trans[0], trans[1], trans[2]) >= st[S_T_MIN]:
             n1 = max(2, int(math.ceil(atm_steps * (t_end - c1) / total)))
-            _march_air(ox, oy, oz, dx, dy, dz, c1, t_end, n1, cos_theta, sun, sun_e, st, lut, pk, pp, pc, pv,
-                       l_sun_cl, ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, radiance, trans,
-                       scratch)
+            _march_air(ox, oy, oz, dx, dy, dz, c1, t_end, n1, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
+                       sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
     else:
-        _march_air(ox, oy, oz, dx, dy, dz, t_start, t_end, max(2, atm_steps), cos_theta, sun, sun_e, st, lut, pk,
-                   pp, pc, pv, l_sun_cl, ambient, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, radiance,
-                   trans, scratch)
-    t_sun = scratch[6:9]
+        _march_air(ox, oy, oz, dx, dy, dz, t_start, t_end, max(2, atm_steps), sun, sun_e, st, lut, l_sun_cl,
+                   ambient, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
+    t_sun = scratch[SC_T_SUN:SC_T_SUN + 3]
     if hit_ground and t_ground <= t_end + 1e-6:
         x, y, z = ox + t_ground * dx, oy + t_ground * dy, oz + t_ground * dz
         zc = z + atm.R_GROUND
@@ -282,7 +309,8 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
             _atm_sun(lut, x, y, z, sun, t_sun)
         else:
             t_sun[:] = 1.0
-        t_cl = _sun_cloud_transmittance(x, y, z, sun, st, shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi)
+        t_cl = _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, lo, hi,
+                                        S_EXACT_GROUND_SHADOW)
         for c in range(3):
             irradiance = sun_e[c] * cos_n * t_sun[c] * t_cl + ground[3 + c]
             radiance[c] += trans[c] * ground[c] / math.pi * irradiance
@@ -294,7 +322,7 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
 
 @njit(parallel=True, cache=True)
 def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl, ambient, ground,
-                shadow, s_lo, s_hi, sig, mus, occ, meta, w2i, lo, hi, out_rgb, out_trans, out_depth):
+                shadow, frame, sig, mus, occ, meta, w2i, lo, hi, out_rgb, out_trans, out_depth):
     """Render rows row0..row1-1 of the image into out_* (rows bottom to top)."""
     n = (row1 - row0) * width
     for idx in prange(n):
@@ -303,9 +331,9 @@ def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc,
         dx, dy, dz = camera_ray(cam, width, height, i, j)
         radiance = np.empty(3)
         trans = np.empty(4)
-        scratch = np.empty(9)
+        scratch = np.empty(N_SCRATCH)
         depth = trace(cam[0], cam[1], cam[2], dx, dy, dz, cam[C_CLIP_START], cam[C_CLIP_END], sun, sun_e, st,
-                      lut, pk, pp, pc, pv, l_sun_cl, ambient, ground, shadow, s_lo, s_hi, sig, mus, occ, meta,
+                      lut, pk, pp, pc, pv, l_sun_cl, ambient, ground, shadow, frame, sig, mus, occ, meta,
                       w2i, lo, hi, radiance, trans, scratch)
         for c in range(3):
             out_rgb[j, i, c] = radiance[c]
@@ -321,6 +349,7 @@ def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, out):
     no_meta = np.zeros((0, 8), np.int64)
     no_w2i = np.zeros((0, 3, 4))
     box = np.zeros(3)
+    frame = np.zeros(N_FRAME)
     shadow = np.ones((2, 2, 2), np.float32)
     pv = np.zeros(2)
     pp = np.zeros(4)
@@ -329,9 +358,9 @@ def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, out):
     for n in prange(dirs.shape[0]):
         radiance = np.empty(3)
         trans = np.empty(4)
-        scratch = np.empty(9)
+        scratch = np.empty(N_SCRATCH)
         trace(ox, oy, oz, dirs[n, 0], dirs[n, 1], dirs[n, 2], 0.0, math.inf, sun, sun_e, st, lut, 0, pp, pv, pv,
-              l_sun, amb, ground, shadow, box, box, no_sig, no_sig, no_occ, no_meta, no_w2i, box, box, radiance,
+              l_sun, amb, ground, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, box, box, radiance,
               trans, scratch)
         for c in range(3):
             out[n, c] = radiance[c]

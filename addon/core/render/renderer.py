@@ -142,7 +142,42 @@ def fibonacci_directions(n, upper_only=False):
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
+SHADOW_KEYS = ("cloud_shadows", "air_shadows", "ground_shadows")
+
+
+def shadow_volume(packed, sun, preset):
+    """The light-space shadow volume of the clouds: cloud transmittance towards the sun on a grid whose columns
+    are sun rays (so each column is integrated exactly, with no smearing between columns)."""
+    w = np.asarray(sun, float)
+    a = np.array([0.0, 0.0, 1.0]) if abs(w[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(a, w)
+    u /= np.linalg.norm(u)
+    v = np.cross(w, u)
+    corners = np.array([[x, y, z] for x in (packed.box_min[0], packed.box_max[0])
+                        for y in (packed.box_min[1], packed.box_max[1]) for z in (packed.box_min[2], packed.box_max[2])])
+    cell = preset["shadow_voxels"] * packed.min_voxel
+    step = preset["shadow_step_voxels"] * packed.min_voxel
+    lo = corners @ np.stack([u, v, w], axis=1)
+    lo_min, lo_max = lo.min(axis=0) - cell, lo.max(axis=0) + cell
+    dims = [int(math.ceil((lo_max[0] - lo_min[0]) / cell)) + 1, int(math.ceil((lo_max[1] - lo_min[1]) / cell)) + 1,
+            int(math.ceil((lo_max[2] - lo_min[2]) / step)) + 1]
+    scale = (np.prod(dims, dtype=float) / MAX_SHADOW_NODES) ** (1.0 / 3.0)
+    if scale > 1.0:                                   # keep the table within memory
+        cell *= scale
+        step *= scale
+        dims = [int(math.ceil((lo_max[0] - lo_min[0]) / cell)) + 1,
+                int(math.ceil((lo_max[1] - lo_min[1]) / cell)) + 1,
+                int(math.ceil((lo_max[2] - lo_min[2]) / step)) + 1]
+    frame = np.concatenate([[lo_min[0], lo_min[1], lo_min[2], cell, step], u, v, w])
+    shadow = np.ones(dims, np.float32)
+    it.build_shadow(shadow, frame, packed.sigma, packed.mu, packed.occupancy, packed.meta, packed.world_to_index)
+    return shadow, frame
+
+
 def _settings_vector(settings, preset, packed):
+    for key in SHADOW_KEYS:
+        if preset[key] not in ("exact", "volume"):
+            raise ValueError(f"quality setting {key} must be 'exact' or 'volume', got {preset[key]!r}")
     st = np.zeros(it.N_SETTINGS)
     voxel = packed.min_voxel
     st[it.S_CLOUD_STEP] = preset["cloud_step_voxels"] * voxel
@@ -153,8 +188,10 @@ def _settings_vector(settings, preset, packed):
     st[it.S_AMBIENT] = 1.0 if settings.ambient else 0.0
     st[it.S_CLOUDS] = 1.0 if settings.clouds and packed.count else 0.0
     st[it.S_ATMOSPHERE] = 1.0 if settings.atmosphere else 0.0
-    st[it.S_EXACT_SHADOW] = 1.0 if preset["exact_shadows"] else 0.0
-    st[it.S_SHADOW_STEP] = 0.5 * voxel if preset["exact_shadows"] else voxel
+    st[it.S_EXACT_AIR_SHADOW] = 1.0 if preset["air_shadows"] == "exact" else 0.0
+    st[it.S_EXACT_CLOUD_SHADOW] = 1.0 if preset["cloud_shadows"] == "exact" else 0.0
+    st[it.S_EXACT_GROUND_SHADOW] = 1.0 if preset["ground_shadows"] == "exact" else 0.0
+    st[it.S_SHADOW_STEP] = preset["shadow_step_voxels"] * voxel
     st[it.S_GROUND] = 1.0 if settings.ground else 0.0
     st[it.S_SKIP_STEP] = vol.BRICK * voxel
     st[it.S_SUN_DISK] = 1.0 if settings.sun_disk else 0.0
@@ -191,20 +228,11 @@ def precompute(scene, settings, packed, st, preset):
             radiance = np.zeros((n, 3))
             it.sky_radiance(ref[0], ref[1], ref[2], dirs, sun, sun_e, sky_st, lut, ground, radiance)
             ambient = radiance.mean(axis=0)                                   # average over the sphere
-    shadow, s_lo, s_hi = np.ones((2, 2, 2), np.float32), np.zeros(3), np.ones(3)
-    if packed.count and not preset["exact_shadows"] and st[it.S_CLOUDS]:
-        size = packed.box_max - packed.box_min
-        cells = preset["shadow_voxels"] * packed.axis_voxel            # per world axis
-        dims = [max(2, math.ceil(s / c) + 1) for s, c in zip(size, cells)]
-        scale = (np.prod(dims) / MAX_SHADOW_NODES) ** (1.0 / 3.0)
-        if scale > 1.0:                                                # keep the table within memory
-            dims = [max(2, int(d / scale)) for d in dims]
-        shadow = np.ones(dims, np.float32)
-        s_lo, s_hi = packed.box_min.copy(), packed.box_max.copy()
-        step = 0.5 * preset["shadow_voxels"] * packed.min_voxel
-        it.build_shadow(shadow, s_lo, s_hi, sun, packed.sigma, packed.mu, packed.occupancy, packed.meta,
-                        packed.world_to_index, packed.box_min, packed.box_max, step, st[it.S_SKIP_STEP])
-    return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, s_lo, s_hi
+    shadow, frame = np.ones((2, 2, 2), np.float32), np.zeros(it.N_FRAME)
+    users = [k for k in SHADOW_KEYS if preset[k] == "volume" and (k != "air_shadows" or settings.mode == "full")]
+    if packed.count and st[it.S_CLOUDS] and users:
+        shadow, frame = shadow_volume(packed, sun[:3], preset)
+    return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame
 
 
 def render(scene, settings, width, height, progress=None, should_cancel=None, tile_rows=16):
@@ -217,7 +245,7 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
     t0 = time.perf_counter()
     packed = vol.pack(scene.volumes if settings.clouds else [])
     st = _settings_vector(settings, preset, packed)
-    lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, s_lo, s_hi = precompute(scene, settings, packed, st, preset)
+    lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame = precompute(scene, settings, packed, st, preset)
     t_pre = time.perf_counter() - t0
     cam = scene.camera.vector(width, height)
     rgb = np.zeros((height, width, 3))
@@ -231,7 +259,7 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
             break
         row1 = min(height, row0 + tile_rows)
         it.render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pr.kind, pr.params, pr.cos_table,
-                       pr.values, l_sun_cl, ambient, ground, shadow, s_lo, s_hi, packed.sigma, packed.mu,
+                       pr.values, l_sun_cl, ambient, ground, shadow, frame, packed.sigma, packed.mu,
                        packed.occupancy, packed.meta, packed.world_to_index, packed.box_min, packed.box_max, rgb,
                        trans, depth)
         if progress is not None:

@@ -82,7 +82,7 @@ class PackedVolumes:
     """Volumes flattened for the kernels."""
     sigma: np.ndarray       # float32, all volumes one after another
     mu: np.ndarray
-    occupancy: np.ndarray   # uint8, bricks (dilated by one) with any sigma > 0
+    occupancy: np.ndarray   # uint8, bricks whose trilinear reach holds sigma > 0
     meta: np.ndarray        # (K, 8) int64: offset, nx, ny, nz, occ offset, bx, by, bz
     world_to_index: np.ndarray  # (K, 3, 4)
     box_min: np.ndarray     # union world box
@@ -103,18 +103,20 @@ def pack(volumes):
         b = [-(-n // BRICK) for n in s.shape]
         padded = np.zeros([n * BRICK for n in b], np.float32)
         padded[:nx, :ny, :nz] = s
+        # A brick is occupied when sigma > 0 anywhere within one voxel of it (trilinear reach).
         occ = padded.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).max(axis=(1, 3, 5)) > 0
-        dil = occ.copy()
-        for axis in range(3):                      # dilate by one brick so a skip never jumps over a cloud
-            dil |= np.roll(occ, 1, axis) | np.roll(occ, -1, axis)
-            occ = dil.copy()
+        near = np.pad(padded > 0, 1)
+        for axis in range(3):
+            near = near | np.roll(near, 1, axis) | np.roll(near, -1, axis)
+        near = near[1:-1, 1:-1, 1:-1]
+        occ = near.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).any(axis=(1, 3, 5)) | occ
         sig.append(s.ravel())
         mus.append(np.ascontiguousarray(v.mu, np.float32).ravel())
-        occs.append(dil.astype(np.uint8).ravel())
+        occs.append(occ.astype(np.uint8).ravel())
         meta.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2]))
         inv.append(np.linalg.inv(v.index_to_world)[:3, :])
         offset += s.size
-        occ_offset += dil.size
+        occ_offset += occ.size
     if volumes:
         bounds = [v.world_bounds() for v in volumes]
         box_min = np.min([b[0] for b in bounds], axis=0)
@@ -163,9 +165,59 @@ def sample(sigma, mu, meta, w2i, x, y, z):
     return total, (weighted / total if total > 0.0 else 0.0)
 
 
+@njit(inline="always", cache=True)
+def _axis_exit(f, g, n, brick):
+    """(distance to leave the current brick along one index axis, distance interval inside [0, n))."""
+    if g > 1e-300:
+        return (brick + 1) * BRICK - f
+    if g < -1e-300:
+        return brick * BRICK - f
+    return np.inf
+
+
+@njit(cache=True)
+def brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz):
+    """Whether any volume's brick at a world point holds cloud; if none does, the distance along d to the nearest
+    brick boundary (or volume entry) of any volume, which the march can skip without missing a cloud."""
+    skip = np.inf
+    for k in range(meta.shape[0]):
+        m = w2i[k]
+        fx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3] + 0.5
+        fy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3] + 0.5
+        fz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3] + 0.5
+        gx = m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz
+        gy = m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz
+        gz = m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz
+        nx, ny, nz = meta[k, 1], meta[k, 2], meta[k, 3]
+        if fx < 0.0 or fy < 0.0 or fz < 0.0 or fx >= nx or fy >= ny or fz >= nz:
+            # Distance to enter this volume's index box [0, n).
+            t0, t1 = 0.0, np.inf
+            for f, g, n in ((fx, gx, nx), (fy, gy, ny), (fz, gz, nz)):
+                if abs(g) < 1e-300:
+                    if f < 0.0 or f >= n:
+                        t0, t1 = np.inf, -np.inf
+                else:
+                    ta, tb = (0.0 - f) / g, (n - f) / g
+                    if ta > tb:
+                        ta, tb = tb, ta
+                    t0, t1 = max(t0, ta), min(t1, tb)
+            if t0 <= t1:
+                skip = min(skip, t0)
+            continue
+        bi, bj, bk = int(fx) // BRICK, int(fy) // BRICK, int(fz) // BRICK
+        if occ[meta[k, 4] + (bi * meta[k, 6] + bj) * meta[k, 7] + bk]:
+            return True, 0.0
+        ex = _axis_exit(fx, gx, nx, bi)
+        ey = _axis_exit(fy, gy, ny, bj)
+        ez = _axis_exit(fz, gz, nz, bk)
+        skip = min(skip, ex / gx if ex != np.inf else np.inf, ey / gy if ey != np.inf else np.inf,
+                   ez / gz if ez != np.inf else np.inf)
+    return False, skip
+
+
 @njit(cache=True)
 def occupied(occ, meta, w2i, x, y, z):
-    """Whether any volume's (dilated) brick at a world point holds cloud."""
+    """Whether any volume's brick at a world point holds cloud."""
     for k in range(meta.shape[0]):
         m = w2i[k]
         fi = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3] + 0.5
