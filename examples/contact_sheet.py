@@ -1,14 +1,16 @@
 """Render every genre preset (examples/genres/*.toml) and the mixed sky headless, and assemble a contact sheet.
 
-    .venv/bin/python examples/contact_sheet.py out/contact [--width 320 --height 180 --samples 16]
+    .venv/bin/python examples/contact_sheet.py out/contact [--engine own|cycles] [--width 320 --height 180]
 
-Writes one PNG per sky and contact_sheet.png (labelled tiles) in the output folder.
+Writes one PNG per sky and contact_sheet.png (labelled tiles) in the output folder.  ``--engine own`` (the
+default) uses the add-on's single-scattering renderer; ``cycles`` bakes and renders through Blender with Cycles.
 """
 import argparse
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import bake_and_render as br  # noqa: E402  (sets up an isolated Blender user folder before bpy)
 
 import bpy  # noqa: E402
@@ -26,18 +28,33 @@ def render_sky(sky_file, out_dir, width, height, samples):
     s.output_path = str(out_dir / f"{sky_file.stem}.vdb")
     if bpy.ops.multigenre.bake() != {"FINISHED"}:
         raise RuntimeError(f"could not bake {sky_file}")
-    (x0, x1), (y0, y1) = s.x_range, s.y_range
-    top = max(layer_top(g) for g in s.genres)
-    base = min(g.base_m for g in s.genres)
-    # From the ground south of the clouds, looking north and up at the middle of the genre's band.
-    camera = ((x0 + x1) / 2, y0 + 0.02 * (y1 - y0), 120.0)
-    target = ((x0 + x1) / 2, y0 + 0.6 * (y1 - y0), (base + top) / 2)
+    camera, target = camera_for(min(g.base_m for g in s.genres), max(layer_top(g) for g in s.genres),
+                                s.x_range, s.y_range)
     br.setup_render(scene, width, height, samples, camera=camera, target=target)
     scene.view_settings.view_transform = "AgX"
     png = out_dir / f"{sky_file.stem}.png"
     scene.render.filepath = str(png)
     bpy.ops.render.render(write_still=True)
     return png
+
+
+def camera_for(base, top, x_range, y_range):
+    """From the ground south of the clouds, looking north and up at the middle of the genre's band."""
+    (x0, x1), (y0, y1) = x_range, y_range
+    return ((x0 + x1) / 2, y0 + 0.02 * (y1 - y0), 120.0), ((x0 + x1) / 2, y0 + 0.6 * (y1 - y0), (base + top) / 2)
+
+
+def render_own(sky_file, out_dir, width, height):
+    from addon.core import sky as sky_mod
+    from addon.core.render import from_sky, image, renderer
+    s = sky_mod.load(sky_file)
+    tops = [g.params["top_m"] if g.kind == "cumulonimbus" else g.params["base_m"] + g.params["thickness_m"]
+            for g in s.genres]
+    position, target = camera_for(min(g.params["base_m"] for g in s.genres), max(tops), s.domain.x, s.domain.y)
+    scene = from_sky.scene(s)
+    scene.camera = renderer.Camera.look_at(position, target, focal_mm=18.0)
+    out = renderer.render(scene, from_sky.settings(s, quality="default"), width, height)
+    return image.write(out, out_dir / f"{sky_file.stem}.png", irradiance=s.sun.irradiance)
 
 
 def layer_top(g):
@@ -64,17 +81,23 @@ def main(argv):
     ap.add_argument("out", type=Path)
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=180)
-    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--samples", type=int, default=16, help="Cycles samples")
+    ap.add_argument("--engine", choices=("own", "cycles"), default="own")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    br.enable_extension()
+    if args.engine == "cycles":
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        br.enable_extension()
     skies = sorted((EXAMPLES / "genres").glob("*.toml"))
     if (EXAMPLES / "mixed_sky.toml").exists():
         skies.append(EXAMPLES / "mixed_sky.toml")
     tiles = []
     for sky_file in skies:
-        tiles.append((sky_file.stem, render_sky(sky_file, args.out, args.width, args.height, args.samples)))
+        if args.engine == "own":
+            png = render_own(sky_file, args.out, args.width, args.height)
+        else:
+            png = render_sky(sky_file, args.out, args.width, args.height, args.samples)
+        tiles.append((sky_file.stem, png))
         print(f"rendered {sky_file.stem}", flush=True)
     assemble(tiles, args.out / "contact_sheet.png")
     print(f"wrote {args.out / 'contact_sheet.png'}")

@@ -106,3 +106,83 @@ def test_terrain_mesh_object_lifts_a_low_genre(blender, empty_scene, tmp_path):
     s.terrain_filter_radius = 0.0
     raised = lowest_cloud()
     assert raised - flat == pytest.approx(g.terrain_follow * 200.0, abs=50.0)
+
+
+def _engine_scene(blender, scene, tmp_path):
+    import math
+    s = _setup(scene, tmp_path)
+    s.z_range = (0.0, 2500.0)
+    blender.ops.multigenre.add_genre(genre="cumulus")
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    cam = blender.data.objects.new("Camera", blender.data.cameras.new("Camera"))
+    cam.location = (0.0, -1500.0, 600.0)
+    cam.rotation_euler = (math.radians(80.0), 0.0, 0.0)
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    sun = blender.data.objects.new("Sun", blender.data.lights.new("Sun", "SUN"))
+    sun.rotation_euler = (math.radians(40.0), 0.0, math.radians(30.0))
+    sun.data.energy = 1.0
+    scene.collection.objects.link(sun)
+    scene.render.engine = "MULTIGENRE_SKY"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 48, 32, 100
+    scene.multigenre_render.quality = "DRAFT"
+    return s
+
+
+def test_render_engine_renders_the_scene_like_the_core(blender, empty_scene, tmp_path):
+    from addon.core.render import renderer
+    from addon.blender import engine as _  # noqa: F401  (import check of the glue without bpy.ops)
+    _engine_scene(blender, empty_scene, tmp_path)
+    empty_scene.render.image_settings.file_format = "OPEN_EXR"
+    empty_scene.render.filepath = str(tmp_path / "engine.exr")
+    blender.ops.render.render(write_still=True)
+    from addon.core import bundled
+    oiio = bundled.openimageio()
+    img = oiio.ImageInput.open(str(tmp_path / "engine.exr"))
+    pixels = np.asarray(img.read_image(0, 0, 0, 3, "float")).reshape(32, 48, 3)
+    img.close()
+    assert np.isfinite(pixels).all() and pixels.mean() > 0
+    # The same scene through the core: the engine must agree (same camera, sun and volume).
+    mod = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    scene = mod.render_scene(empty_scene, depsgraph, 48, 32)
+    out = renderer.render(scene, mod.settings(empty_scene), 48, 32)
+    np.testing.assert_allclose(pixels, out.rgb[::-1], rtol=1e-4, atol=1e-7)
+
+
+def test_engine_export_honours_the_unit_scale(blender, empty_scene, tmp_path):
+    _engine_scene(blender, empty_scene, tmp_path)
+    mod = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    a = mod.render_scene(empty_scene, depsgraph, 16, 16)
+    empty_scene.unit_settings.scale_length = 1000.0
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    depsgraph.update()
+    b = mod.render_scene(empty_scene, depsgraph, 16, 16)
+    empty_scene.unit_settings.scale_length = 1.0
+    # The volume object follows the unit scale (its driver), so it stays in the same place in metres ...
+    np.testing.assert_allclose(a.volumes[0].world_bounds()[0], b.volumes[0].world_bounds()[0], rtol=1e-5)
+    # ... while the camera, left at the same Blender coordinates, is now 1000 times further in metres.
+    assert np.allclose(np.array(b.camera.position), 1000.0 * np.array(a.camera.position))
+
+
+def test_viewport_session_refines_without_a_gpu(blender, empty_scene, tmp_path):
+    _engine_scene(blender, empty_scene, tmp_path)
+    mod = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.viewport", fromlist=["viewport"])
+    exp = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    session = mod.Session()
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    session.update(None, depsgraph)
+    cam = exp.camera(empty_scene, empty_scene.camera, 64, 48)
+    shapes = []
+    while (img := session.step(cam, 64, 48)) is not None:
+        shapes.append(img.shape)
+        assert np.isfinite(img).all()
+    assert shapes == [(48, 64, 4)] * len(mod.LEVELS)
+
+
+def test_engine_reports_a_missing_camera(blender, empty_scene, tmp_path):
+    _engine_scene(blender, empty_scene, tmp_path)
+    empty_scene.camera = None
+    with pytest.raises(RuntimeError):
+        blender.ops.render.render()

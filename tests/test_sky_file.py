@@ -91,3 +91,20 @@ def test_file_errors_name_the_file(tmp_path):
     bad.write_text("[domain]\nvoxel_size = -3\n")
     with pytest.raises(sky.SkyFileError, match=r"bad.toml: domain.voxel_size"):
         sky.load(bad)
+
+
+@pytest.mark.parametrize("data, field, hint", [
+    ({"camera": {"type": "fisheye"}}, "camera.type", "'equirectangular'"),
+    ({"camera": {"position": [0, 0]}}, "camera.position", "three numbers"),
+    ({"camera": {"target": [0, 0, 1], "rotation_deg": [0, 0, 0]}}, "camera", "not both"),
+    ({"camera": {"focal_mm": 0}}, "camera.focal_mm", "above 0"),
+    ({"render": {"mode": "fast"}}, "render.mode", "'simplified'"),
+    ({"render": {"quality": "ultra"}}, "render.quality", "'reference'"),
+    ({"render": {"phase": "kokhanovsky"}}, "render.phase", "'jendersie_deon'"),
+    ({"render": {"atmosphere": 1}}, "render.atmosphere", "true or false"),
+    ({"render": {"droplet_diameter_um": 100}}, "render.droplet_diameter_um", "at most 50"),
+    ({"volumes": {"path": "x.vdb"}}, "volumes", "array of tables"),
+])
+def test_bad_camera_and_render_settings(data, field, hint):
+    message = _error(data)
+    assert message.startswith(field) and hint in message

@@ -1,18 +1,22 @@
 """register() and unregister(), symmetric: every class and property added is removed in reverse order."""
 import bpy
 
-from . import operators, panels, properties
+from . import engine, operators, panels, properties, render_panels, render_properties
 
-_CLASSES = (*properties.classes, *operators.classes, *panels.classes)
+_CLASSES = (*properties.classes, *render_properties.classes, *operators.classes, *panels.classes,
+            *render_panels.classes, *engine.classes)
+_MODULES = (properties, render_properties, render_panels)
 
 
 def register():
     for cls in _CLASSES:
         bpy.utils.register_class(cls)
-    properties.register()
+    for module in _MODULES:
+        module.register()
 
 
 def unregister():
-    properties.unregister()
+    for module in reversed(_MODULES):
+        module.unregister()
     for cls in reversed(_CLASSES):
         bpy.utils.unregister_class(cls)

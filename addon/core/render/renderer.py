@@ -235,9 +235,10 @@ def precompute(scene, settings, packed, st, preset):
     return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame
 
 
-def render(scene, settings, width, height, progress=None, should_cancel=None, tile_rows=16):
+def render(scene, settings, width, height, progress=None, should_cancel=None, tile_rows=16, on_tile=None):
     """Render the scene; ``progress(fraction)`` between tiles; ``should_cancel()`` True stops early (the rows not
-    rendered stay 0 and stats['cancelled'] is True)."""
+    rendered stay 0 and stats['cancelled'] is True); ``on_tile(row0, row1, rgb, transmittance, depth)`` sees each
+    finished band of rows (rows bottom to top)."""
     settings.check()
     if width < 1 or height < 1:
         raise ValueError(f"image size must be at least 1 x 1, got {width} x {height}")
@@ -262,6 +263,8 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
                        pr.values, l_sun_cl, ambient, ground, shadow, frame, packed.sigma, packed.mu,
                        packed.occupancy, packed.meta, packed.world_to_index, packed.box_min, packed.box_max, rgb,
                        trans, depth)
+        if on_tile is not None:
+            on_tile(row0, row1, rgb, trans, depth)
         if progress is not None:
             progress(row1 / height)
     stats = {"seconds": time.perf_counter() - t0, "precompute_seconds": t_pre, "cancelled": cancelled,

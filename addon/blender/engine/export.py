@@ -1,0 +1,92 @@
+"""The Blender scene as a render scene: camera, Sun light, Volume objects, all in metres."""
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from ...core.render import phase as ph
+from ...core.render import renderer as R
+from ...core.render import volumes as vol
+
+
+def metres_per_unit(scene):
+    return scene.unit_settings.scale_length
+
+
+def camera(scene, obj, width, height):
+    """The scene camera (perspective or panoramic equirectangular) in metres."""
+    if obj is None or obj.type != "CAMERA":
+        raise ValueError("the scene has no camera: add one and make it active (Scene properties > Camera)")
+    data = obj.data
+    m = np.array(obj.matrix_world)
+    s = metres_per_unit(scene)
+    rotation = m[:3, :3] / np.linalg.norm(m[:3, :3], axis=0)
+    kind = "perspective"
+    if data.type == "PANO" and getattr(data, "panorama_type", "") == "EQUIRECTANGULAR":
+        kind = "equirectangular"
+    elif data.type != "PERSP":
+        raise ValueError(f"camera '{obj.name}': only perspective and equirectangular panoramic cameras are supported")
+    fit = data.sensor_fit
+    sensor = data.sensor_height if fit == "VERTICAL" else data.sensor_width
+    return R.Camera(position=tuple(m[:3, 3] * s), rotation=rotation, type=kind, focal_mm=data.lens,
+                    sensor_mm=sensor, sensor_fit=fit, shift=(data.shift_x, data.shift_y),
+                    clip_start=data.clip_start * s, clip_end=data.clip_end * s)
+
+
+def sun(depsgraph):
+    """The first Sun light: its +Z axis points at the sun; strength is the irradiance."""
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type == "LIGHT" and obj.data.type == "SUN":
+            d = np.array(inst.matrix_world.to_3x3().col[2])
+            d /= np.linalg.norm(d)
+            elevation = math.degrees(math.asin(max(-1.0, min(1.0, d[2]))))
+            azimuth = math.degrees(math.atan2(d[0], d[1]))
+            return R.Sun(elevation, azimuth, irradiance=obj.data.energy, color=tuple(obj.data.color),
+                         angular_radius=max(obj.data.angle / 2.0, 1e-4))
+    return R.Sun(35.0, 135.0, irradiance=1.0)
+
+
+def volumes(scene, depsgraph):
+    """Every Volume object, read through its VDB file (grids made by nodes are saved to a temporary file)."""
+    s = metres_per_unit(scene)
+    to_metres = np.diag([s, s, s, 1.0])
+    out = []
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type != "VOLUME":
+            continue
+        grids = obj.data.grids
+        if not grids.load():
+            raise ValueError(f"volume '{obj.name}': {grids.error_message}")
+        if "density" not in {g.name for g in grids}:
+            continue
+        path = grids.frame_filepath
+        tmp = None
+        if not path or not os.path.exists(path):
+            tmp = tempfile.NamedTemporaryFile(suffix=".vdb", delete=False).name
+            grids.save(tmp)
+            path = tmp
+        try:
+            scale = getattr(obj, "multigenre_volume", None)
+            density_scale = scale.density_scale if scale is not None else 1.0
+            out.append(vol.from_vdb(path, world_from_file=to_metres @ np.array(inst.matrix_world),
+                                    density_scale=density_scale))
+        finally:
+            if tmp:
+                os.unlink(tmp)
+    return out
+
+
+def settings(scene):
+    p = scene.multigenre_render
+    return R.RenderSettings(mode=p.mode.lower(), quality=p.quality.lower(),
+                            phase=ph.Phase(p.phase.lower(), g=p.g, diameter_um=p.droplet_diameter),
+                            atmosphere=p.atmosphere, ambient=p.ambient, ground=p.ground,
+                            ground_albedo=tuple(p.ground_albedo), sun_disk=p.sun_disk)
+
+
+def render_scene(scene, depsgraph, width, height):
+    return R.RenderScene(camera(scene, scene.camera.evaluated_get(depsgraph) if scene.camera else None, width,
+                                height), sun(depsgraph), volumes(scene, depsgraph))

@@ -1,0 +1,51 @@
+"""Final renders (F12, animation, headless): bands of rows, written into the render result as they finish."""
+import numpy as np
+
+from ...core.render import renderer as R
+from . import export
+
+PASSES = (("Cloud Transmittance", 1, "X", "VALUE"), ("Depth", 1, "Z", "VALUE"))
+
+
+def _size(scene):
+    r = scene.render
+    return int(r.resolution_x * r.resolution_percentage / 100), int(r.resolution_y * r.resolution_percentage / 100)
+
+
+def render(engine, depsgraph):
+    scene = depsgraph.scene
+    width, height = _size(scene)
+    try:
+        render_scene = export.render_scene(scene, depsgraph, width, height)
+        settings = export.settings(scene)
+    except ValueError as exc:
+        engine.report({"ERROR"}, str(exc))
+        engine.error_set(str(exc))
+        return
+    layer = depsgraph.view_layer.name
+
+    def on_tile(row0, row1, rgb, trans, depth):
+        result = engine.begin_result(0, row0, width, row1 - row0, layer=layer)
+        passes = result.layers[0].passes
+        rgba = np.ones((row1 - row0, width, 4), np.float32)
+        rgba[..., :3] = rgb[row0:row1]
+        passes["Combined"].rect.foreach_set(rgba.ravel())
+        if "Cloud Transmittance" in passes:
+            passes["Cloud Transmittance"].rect.foreach_set(trans[row0:row1].astype(np.float32).ravel())
+        if "Depth" in passes:
+            d = np.where(np.isfinite(depth[row0:row1]), depth[row0:row1] / export.metres_per_unit(scene), 1.0e10)
+            passes["Depth"].rect.foreach_set(d.astype(np.float32).ravel())
+        engine.end_result(result)
+
+    def progress(fraction):
+        engine.update_progress(fraction)
+        engine.update_stats("", f"Multigenre Sky | {fraction * 100:.0f}%")
+
+    try:
+        out = R.render(render_scene, settings, width, height, progress=progress, should_cancel=engine.test_break,
+                       tile_rows=32, on_tile=on_tile)
+    except ValueError as exc:
+        engine.report({"ERROR"}, str(exc))
+        engine.error_set(str(exc))
+        return
+    engine.update_stats("", f"Multigenre Sky | {out.stats['seconds']:.1f} s")

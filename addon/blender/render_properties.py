@@ -1,0 +1,48 @@
+"""Settings of the Multigenre Sky render engine (``scene.multigenre_render``) and per-volume options."""
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, PointerProperty
+
+
+class MULTIGENRE_PG_render(bpy.types.PropertyGroup):
+    mode: EnumProperty(name="Mode", default="FULL", items=[
+        ("FULL", "Full", "Cloud transmittance on the atmosphere's sun rays too: clouds shadow the air"),
+        ("SIMPLIFIED", "Simplified", "The atmosphere's sun rays ignore clouds; cloud work is skipped where "
+                                     "sigma is 0 (faster)")])
+    quality: EnumProperty(name="Quality", default="DEFAULT", items=[
+        ("DRAFT", "Draft", "Coarse steps and a coarse shadow volume"),
+        ("DEFAULT", "Default", "About 1 % from the reference on the mixed sky"),
+        ("HIGH", "High", "Finer steps"),
+        ("REFERENCE", "Reference", "Tiny steps and exact secondary rays everywhere (slow)")])
+    phase: EnumProperty(name="Cloud Phase", default="JENDERSIE_DEON", items=[
+        ("JENDERSIE_DEON", "Mie Fit", "Jendersie and d'Eon 2023 analytic fit of Mie scattering, by droplet size"),
+        ("MIE", "Exact Mie", "Tabulated Lorenz-Mie phase function of a cloud droplet distribution"),
+        ("HENYEY_GREENSTEIN", "Henyey-Greenstein", ""),
+        ("TWO_LOBE_HG", "Two-Lobe HG", ""),
+        ("CORNETTE_SHANKS", "Cornette-Shanks", ""),
+        ("ISOTROPIC", "Isotropic", "")])
+    droplet_diameter: FloatProperty(name="Droplet Diameter (um)", min=5.0, max=50.0, default=20.0)
+    g: FloatProperty(name="Anisotropy", min=-0.99, max=0.99, default=0.85)
+    atmosphere: BoolProperty(name="Atmosphere", default=True)
+    ambient: BoolProperty(name="Ambient", description="The sky's ambient light on clouds (mu * A)", default=True)
+    ground: BoolProperty(name="Ground", default=True)
+    sun_disk: BoolProperty(name="Sun Disk", default=True)
+    ground_albedo: FloatVectorProperty(name="Ground Albedo", subtype="COLOR", size=3, min=0.0, max=1.0,
+                                       default=(0.1, 0.1, 0.1))
+
+
+class MULTIGENRE_PG_volume(bpy.types.PropertyGroup):
+    density_scale: FloatProperty(name="Density Scale", min=0.0, default=1.0,
+                                 description="Multiplies the VDB's density grid into sigma in 1/m")
+
+
+classes = (MULTIGENRE_PG_render, MULTIGENRE_PG_volume)
+
+
+def register():
+    bpy.types.Scene.multigenre_render = PointerProperty(type=MULTIGENRE_PG_render)
+    bpy.types.Object.multigenre_volume = PointerProperty(type=MULTIGENRE_PG_volume)
+
+
+def unregister():
+    del bpy.types.Object.multigenre_volume
+    del bpy.types.Scene.multigenre_render
