@@ -1,9 +1,9 @@
-"""Headless: enable the extension, load a sky file, bake it, render a preview with Cycles.
+"""Headless: enable the extension, load a sky file, bake it, render it with the Multigenre Sky engine.
 
-    .venv/bin/python examples/bake_and_render.py examples/quickstart.toml out
+    .venv/bin/python examples/bake_and_render.py examples/quickstart.toml out [--cycles]
 
-writes out/<name>.vdb and out/<name>.png.  Works the same under a Blender binary:
-``blender -b --python examples/bake_and_render.py -- SKY.toml OUTDIR``.
+writes out/<name>.vdb and out/<name>.png (``--cycles`` renders with Cycles instead).  Works the same under a
+Blender binary: ``blender -b --python examples/bake_and_render.py -- SKY.toml OUTDIR``.
 """
 import math
 import os
@@ -37,8 +37,9 @@ def sun_vector(elevation_deg, azimuth_deg):
     return Vector((math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)))
 
 
-def setup_render(scene, width, height, samples, camera=None, target=None):
-    """Sun from the sky settings, a camera (default: south of the domain looking north), a blue world, Cycles."""
+def setup_render(scene, width, height, samples, camera=None, target=None, engine="CYCLES"):
+    """Sun from the sky settings, a camera (default: south of the domain looking north), and the render engine:
+    Cycles with a blue world, or the add-on's own engine (its sky is the atmosphere itself)."""
     settings = scene.multigenre_sky
     (x0, x1), (y0, y1), (z0, z1) = settings.x_range, settings.y_range, settings.z_range
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
@@ -57,6 +58,16 @@ def setup_render(scene, width, height, samples, camera=None, target=None):
     scene.collection.objects.link(cam)
     scene.camera = cam
 
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    scene.render.image_settings.file_format = "PNG"
+    if engine == "MULTIGENRE_SKY":
+        sun.data.energy = 1.0                 # irradiance at the top of the atmosphere
+        scene.render.engine = engine
+        scene.view_settings.view_transform = "AgX"
+        scene.view_settings.exposure = 3.0    # the command line's fixed exposure (x8)
+        return
+
     world = bpy.data.worlds.new("Sky")
     bg = world.node_tree.nodes["Background"]
     bg.inputs["Color"].default_value = (0.25, 0.45, 0.9, 1.0)
@@ -67,14 +78,13 @@ def setup_render(scene, width, height, samples, camera=None, target=None):
     scene.cycles.device = "CPU"
     scene.cycles.samples = samples
     scene.cycles.volume_bounces = 2
-    scene.render.resolution_x, scene.render.resolution_y = width, height
-    scene.render.resolution_percentage = 100
-    scene.render.image_settings.file_format = "PNG"
 
 
 def main(argv):
+    cycles = "--cycles" in argv
+    argv = [a for a in argv if a != "--cycles"]
     if len(argv) != 2:
-        sys.exit("usage: bake_and_render.py SKY.toml OUTDIR")
+        sys.exit("usage: bake_and_render.py SKY.toml OUTDIR [--cycles]")
     sky_file, out_dir = Path(argv[0]).resolve(), Path(argv[1]).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -86,7 +96,11 @@ def main(argv):
     scene.multigenre_sky.output_path = str(vdb_path)
     if bpy.ops.multigenre.bake() != {"FINISHED"}:
         sys.exit("bake failed")
-    setup_render(scene, width=480, height=270, samples=16)
+    sky = __import__("bl_ext.dev.multigenre_clouds.addon.core.sky", fromlist=["sky"]).load(sky_file)
+    camera = sky.camera.position
+    target = sky.camera.target
+    setup_render(scene, width=480, height=270, samples=16, camera=camera, target=target,
+                 engine="CYCLES" if cycles else "MULTIGENRE_SKY")
     png = out_dir / f"{sky_file.stem}.png"
     scene.render.filepath = str(png)
     bpy.ops.render.render(write_still=True)
