@@ -8,6 +8,7 @@ reference of the same mode.  Writes benchmarks/results/render.json, render.png (
 phase.png, and prints the tables.  Paper, Table 2: 55.0 s full, 12.6 s simplified (Intel Core i7 + GTX 770).
 """
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -58,6 +59,8 @@ def main(argv=None):
     ap.add_argument("--width", type=int, default=1360)
     ap.add_argument("--height", type=int, default=960)
     ap.add_argument("--sky", type=Path, default=ROOT / "examples" / "mixed_sky.toml")
+    ap.add_argument("--reuse-reference", action="store_true",
+                    help="reuse reference renders saved by an earlier run in out/bench_cache (same sky and size)")
     args = ap.parse_args(argv)
     s = sky.load(args.sky)
     t0 = time.perf_counter()
@@ -68,8 +71,19 @@ def main(argv=None):
     W, H = args.width, args.height
     rows = []
     RESULTS.mkdir(parents=True, exist_ok=True)
+    cache = ROOT / "out" / "bench_cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    key = hashlib.sha256(args.sky.read_bytes()).hexdigest()[:12]
     for mode in ("full", "simplified"):
-        ref = renderer.render(scene, from_sky.settings(s, mode=mode, quality="reference"), W, H)
+        cached = cache / f"reference_{key}_{mode}_{W}x{H}.npz"
+        if args.reuse_reference and cached.exists():
+            data = np.load(cached)
+            ref = renderer.RenderOutput(data["rgb"], data["trans"], data["depth"],
+                                        {"seconds": float(data["seconds"]), "precompute_seconds": float(data["pre"])})
+        else:
+            ref = renderer.render(scene, from_sky.settings(s, mode=mode, quality="reference"), W, H)
+            np.savez(cached, rgb=ref.rgb, trans=ref.transmittance, depth=ref.depth, seconds=ref.stats["seconds"],
+                     pre=ref.stats["precompute_seconds"])
         image.write(ref, RESULTS / f"render_{mode}_reference.png")
         rows.append({"mode": mode, "quality": "reference", "seconds": ref.stats["seconds"], "rel_rmse": 0.0,
                      "precompute_s": ref.stats["precompute_seconds"]})

@@ -133,3 +133,12 @@ def test_bad_octave_counts_are_rejected(bad):
 def test_bad_point_arrays_are_rejected():
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         noise.perlin_points(np.zeros((4, 2)))
+
+
+def test_brick_entry_point_matches_points():
+    origin, h = (-12.5, 3.0, 100.25), 0.37
+    brick = noise.on_brick(noise.worley_turbulence_points, origin, h, octaves=3, seed=4)
+    assert brick.shape == (8, 8, 8)
+    i, j, k = 5, 2, 7
+    point = np.array([[origin[0] + i * h, origin[1] + j * h, origin[2] + k * h]])
+    assert brick[i, j, k] == noise.worley_turbulence_points(point, octaves=3, seed=4)[0]

@@ -219,3 +219,27 @@ def test_bad_settings_are_rejected():
         R.render(scene, R.RenderSettings(), 0, 4)
     with pytest.raises(ValueError, match="unknown quality settings"):
         R.render(scene, R.RenderSettings(preset_overrides={"steps": 3}), 4, 4)
+
+
+def test_height_field_terrain_is_hit_and_lit_by_its_slope():
+    from addon.core.render import integrator as it
+    # A ridge along x: heights rise towards +y.
+    yy = np.linspace(1.0, 0.0, 65)[:, None] * np.ones((65, 65))      # row 0 is the map's top (+y)
+    terrain = R.Terrain(1000.0 * yy, (-5000.0, 5000.0), (-5000.0, 5000.0))
+    tf = terrain.frame()
+    # Straight down at the middle: hits at the interpolated height, 500 m.
+    t = it.terrain_hit(np.ascontiguousarray(terrain.heights), tf, 0.0, 0.0, 3000.0, 0.0, 0.0, -1.0, 1e6)
+    assert t == pytest.approx(2500.0, abs=0.01)
+    nx, ny, nz = it.terrain_normal(np.ascontiguousarray(terrain.heights), tf, 0.0, 0.0)
+    assert ny < 0 and nz > 0 and abs(nx) < 1e-9                      # the slope faces -y
+    # A sun in the -y half of the sky lights the slope more than one in the +y half.
+    camera = R.Camera.look_at((0.0, -6000.0, 2500.0), (0.0, 0.0, 500.0))
+    settings = R.RenderSettings(quality="draft", atmosphere=False, ambient=False, sun_disk=False,
+                                ground_albedo=(0.5, 0.5, 0.5))
+    facing = R.render(R.RenderScene(camera, R.Sun(30.0, 180.0), [], terrain), settings, 9, 9)
+    away = R.render(R.RenderScene(camera, R.Sun(30.0, 0.0), [], terrain), settings, 9, 9)
+    slope = math.atan(1000.0 / 10000.0)
+    for out, angle in ((facing, math.radians(30.0) + slope), (away, math.radians(30.0) - slope)):
+        # Lambertian: albedo / pi * irradiance * cos(incidence), no air, no ambient.
+        assert out.rgb[4, 4, 0] == pytest.approx(0.5 / math.pi * math.sin(angle), rel=1e-3)
+    assert facing.depth[4, 4] < 10000.0

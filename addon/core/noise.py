@@ -346,3 +346,15 @@ def worley_turbulence_points(points, octaves=3, lacunarity=3.0, persistence=0.33
 def _check_octaves(octaves):
     if int(octaves) != octaves or not 1 <= octaves <= 12:
         raise ValueError(f"octaves must be an integer from 1 to 12, got {octaves!r}")
+
+
+def brick_points(origin, voxel_size, n=8):
+    """Voxel centres of an n^3 brick whose first voxel centre is ``origin``: shape (n^3, 3), x slowest."""
+    idx = np.arange(n) * float(voxel_size)
+    gx, gy, gz = np.meshgrid(origin[0] + idx, origin[1] + idx, origin[2] + idx, indexing="ij")
+    return np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+
+
+def on_brick(function, origin, voxel_size, n=8, **kw):
+    """Any of the ``*_points`` functions evaluated over a whole brick: shape (n, n, n), indexed [i, j, k]."""
+    return function(brick_points(origin, voxel_size, n), **kw).reshape(n, n, n)

@@ -87,6 +87,22 @@ def settings(scene):
                             ground_albedo=tuple(p.ground_albedo), sun_disk=p.sun_disk)
 
 
+def terrain(scene, depsgraph):
+    """The sky settings' terrain mesh as a height field over the sky's domain (metres)."""
+    settings = scene.multigenre_sky
+    if settings.terrain_object is None:
+        return None
+    from ...core import sky as sky_mod
+    from .. import sky_bridge
+    domain = sky_mod.Domain(x=tuple(settings.x_range), y=tuple(settings.y_range), z=tuple(settings.z_range),
+                            voxel_size=settings.voxel_size)
+    heights = sky_bridge.terrain_heights(settings.terrain_object, domain, metres_per_unit(scene), depsgraph)
+    # terrain_heights samples cell centres: the height field's nodes are half a cell inside the domain.
+    hx = (domain.x[1] - domain.x[0]) / heights.shape[1] / 2
+    hy = (domain.y[1] - domain.y[0]) / heights.shape[0] / 2
+    return R.Terrain(heights, (domain.x[0] + hx, domain.x[1] - hx), (domain.y[0] + hy, domain.y[1] - hy))
+
+
 def render_scene(scene, depsgraph, width, height):
     return R.RenderScene(camera(scene, scene.camera.evaluated_get(depsgraph) if scene.camera else None, width,
-                                height), sun(depsgraph), volumes(scene, depsgraph))
+                                height), sun(depsgraph), volumes(scene, depsgraph), terrain(scene, depsgraph))

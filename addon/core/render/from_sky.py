@@ -47,4 +47,18 @@ def scene(sky, progress=None, baked=None):
     for ref in sky.volumes:
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale))
     sun = R.Sun(sky.sun.elevation_deg, sky.sun.azimuth_deg, sky.sun.irradiance)
-    return R.RenderScene(camera(sky), sun, volumes)
+    return R.RenderScene(camera(sky), sun, volumes, terrain(sky))
+
+
+def terrain(sky):
+    """The sky's terrain as a height field for the ground (unfiltered: the clouds follow the filtered one)."""
+    t = sky.terrain
+    if t.source == "none":
+        return None
+    if t.source == "array":
+        heights = np.asarray(t.array, float)
+    else:
+        from .. import maps
+        lo, hi = t.height_range
+        heights = lo + (hi - lo) * maps.read_image(t.image)
+    return R.Terrain(heights, sky.domain.x, sky.domain.y)

@@ -236,9 +236,74 @@ def _march_air(ox, oy, oz, dx, dy, dz, t0, t1, steps, sun, sun_e, st, lut, l_sun
               sig, mus, occ, meta, w2i, lo, hi, False, radiance, trans, scratch)
 
 
+# terrain_frame = (x0, y0, x1, y1, h_min, h_max, enabled): heights[r, c] with row 0 at y1 (a map's top), column 0 at x0.
+N_TERRAIN = 7
+
+
+@njit(cache=True)
+def terrain_height(heights, tf, x, y):
+    """Bilinear terrain height at (x, y); -inf outside the map."""
+    rows, cols = heights.shape
+    if x < tf[0] or x > tf[2] or y < tf[1] or y > tf[3]:
+        return -math.inf
+    u = (x - tf[0]) / (tf[2] - tf[0]) * (cols - 1)
+    v = (tf[3] - y) / (tf[3] - tf[1]) * (rows - 1)
+    c0, r0 = min(int(u), cols - 2), min(int(v), rows - 2)
+    fu, fv = u - c0, v - r0
+    return ((heights[r0, c0] * (1 - fu) + heights[r0, c0 + 1] * fu) * (1 - fv)
+            + (heights[r0 + 1, c0] * (1 - fu) + heights[r0 + 1, c0 + 1] * fu) * fv)
+
+
+@njit(cache=True)
+def terrain_hit(heights, tf, ox, oy, oz, dx, dy, dz, t_max):
+    """First distance where the ray goes below the height field (inf if never before t_max)."""
+    if tf[6] == 0.0:
+        return math.inf
+    lo = np.array([tf[0], tf[1], tf[4]])
+    hi = np.array([tf[2], tf[3], tf[5]])
+    t0, t1 = ray_box(ox, oy, oz, dx, dy, dz, lo, hi)
+    t0, t1 = max(t0, 0.0), min(t1, t_max)
+    if t0 > t1:
+        return math.inf
+    rows, cols = heights.shape
+    cell = min((tf[2] - tf[0]) / (cols - 1), (tf[3] - tf[1]) / (rows - 1))
+    horizontal = math.sqrt(dx * dx + dy * dy)
+    step = 0.5 * cell / max(horizontal, 1e-3)
+    step = min(step, max((tf[5] - tf[4]) / max(abs(dz), 1e-6) / 4.0, 0.5 * cell))
+    prev_t = t0
+    t = t0
+    while t <= t1:
+        z = oz + t * dz
+        if z <= terrain_height(heights, tf, ox + t * dx, oy + t * dy):
+            a, b = prev_t, t                      # refine by bisection
+            for _ in range(30):
+                m = 0.5 * (a + b)
+                if oz + m * dz <= terrain_height(heights, tf, ox + m * dx, oy + m * dy):
+                    b = m
+                else:
+                    a = m
+            return b
+        prev_t = t
+        t += step
+    return math.inf
+
+
+@njit(cache=True)
+def terrain_normal(heights, tf, x, y):
+    rows, cols = heights.shape
+    ex = (tf[2] - tf[0]) / (cols - 1)
+    ey = (tf[3] - tf[1]) / (rows - 1)
+    xa, xb = max(tf[0], x - ex), min(tf[2], x + ex)
+    ya, yb = max(tf[1], y - ey), min(tf[3], y + ey)
+    gx = (terrain_height(heights, tf, xb, y) - terrain_height(heights, tf, xa, y)) / max(xb - xa, 1e-9)
+    gy = (terrain_height(heights, tf, x, yb) - terrain_height(heights, tf, x, ya)) / max(yb - ya, 1e-9)
+    n = math.sqrt(gx * gx + gy * gy + 1.0)
+    return -gx / n, -gy / n, 1.0 / n
+
+
 @njit(cache=True)
 def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl, ambient,
-          ground, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
+          ground, heights, tf, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
     """Radiance along one ray into radiance[0:3]; trans[0:3] the total and trans[3] the cloud transmittance.
     Returns the distance to the first surface or to where the clouds became opaque (inf if none)."""
     for c in range(3):
@@ -255,8 +320,13 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
     a0, a1 = atm.ray_sphere(ox, oy, oz, dx, dy, dz, atm.R_TOP)
     g0, g1 = atm.ray_sphere(ox, oy, oz, dx, dy, dz, atm.R_GROUND)
     t_ground = g0 if (g0 > 0.0 and g0 != math.inf) else (g1 if (g0 <= 0.0 < g1 and g1 != math.inf) else math.inf)
+    on_terrain = False
     if st[S_GROUND] == 0.0:
         t_ground = math.inf
+    else:
+        t_terrain = terrain_hit(heights, tf, ox, oy, oz, dx, dy, dz, min(t_ground, t_clip1))
+        if t_terrain < t_ground:
+            t_ground, on_terrain = t_terrain, True
     t_start = max(t_clip0, a0 if a0 != math.inf else 0.0, 0.0)
     t_end = min(t_clip1, a1 if a1 != math.inf else t_clip1, t_ground)
     hit_ground = t_ground <= t_clip1 and t_ground != math.inf
@@ -302,9 +372,13 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
     t_sun = scratch[SC_T_SUN:SC_T_SUN + 3]
     if hit_ground and t_ground <= t_end + 1e-6:
         x, y, z = ox + t_ground * dx, oy + t_ground * dy, oz + t_ground * dz
-        zc = z + atm.R_GROUND
-        r = math.sqrt(x * x + y * y + zc * zc)
-        cos_n = max(0.0, (x * sun[0] + y * sun[1] + zc * sun[2]) / r)
+        if on_terrain:
+            nx, ny, nz = terrain_normal(heights, tf, x, y)
+            cos_n = max(0.0, nx * sun[0] + ny * sun[1] + nz * sun[2])
+        else:
+            zc = z + atm.R_GROUND
+            r = math.sqrt(x * x + y * y + zc * zc)
+            cos_n = max(0.0, (x * sun[0] + y * sun[1] + zc * sun[2]) / r)
         if st[S_ATMOSPHERE] != 0.0:
             _atm_sun(lut, x, y, z, sun, t_sun)
         else:
@@ -322,7 +396,7 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
 
 @njit(parallel=True, cache=True)
 def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl, ambient, ground,
-                shadow, frame, sig, mus, occ, meta, w2i, lo, hi, out_rgb, out_trans, out_depth):
+                heights, tf, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, out_rgb, out_trans, out_depth):
     """Render rows row0..row1-1 of the image into out_* (rows bottom to top)."""
     n = (row1 - row0) * width
     for idx in prange(n):
@@ -333,8 +407,8 @@ def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc,
         trans = np.empty(4)
         scratch = np.empty(N_SCRATCH)
         depth = trace(cam[0], cam[1], cam[2], dx, dy, dz, cam[C_CLIP_START], cam[C_CLIP_END], sun, sun_e, st,
-                      lut, pk, pp, pc, pv, l_sun_cl, ambient, ground, shadow, frame, sig, mus, occ, meta,
-                      w2i, lo, hi, radiance, trans, scratch)
+                      lut, pk, pp, pc, pv, l_sun_cl, ambient, ground, heights, tf, shadow, frame, sig, mus, occ,
+                      meta, w2i, lo, hi, radiance, trans, scratch)
         for c in range(3):
             out_rgb[j, i, c] = radiance[c]
         out_trans[j, i] = trans[3]
@@ -342,7 +416,7 @@ def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc,
 
 
 @njit(parallel=True, cache=True)
-def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, out):
+def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, heights, tf, out):
     """Radiance of the clear sky (no clouds, no sun disk) from a point in many directions: (N, 3)."""
     no_sig = np.zeros(1, np.float32)
     no_occ = np.zeros(1, np.uint8)
@@ -360,7 +434,8 @@ def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, out):
         trans = np.empty(4)
         scratch = np.empty(N_SCRATCH)
         trace(ox, oy, oz, dirs[n, 0], dirs[n, 1], dirs[n, 2], 0.0, math.inf, sun, sun_e, st, lut, 0, pp, pv, pv,
-              l_sun, amb, ground, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, box, box, radiance,
+              l_sun, amb, ground, heights, tf, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, box, box,
+              radiance,
               trans, scratch)
         for c in range(3):
             out[n, c] = radiance[c]

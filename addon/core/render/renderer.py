@@ -115,10 +115,25 @@ class RenderSettings:
 
 
 @dataclass
+class Terrain:
+    """A height field in metres: heights[r, c], row 0 along y = y1 (a map's top edge), column 0 along x = x0."""
+    heights: np.ndarray
+    x: tuple
+    y: tuple
+
+    def frame(self):
+        h = np.asarray(self.heights, float)
+        if h.ndim != 2 or min(h.shape) < 2 or not np.isfinite(h).all():
+            raise ValueError("terrain heights must be a finite 2-D map of at least 2 x 2")
+        return np.array([self.x[0], self.y[0], self.x[1], self.y[1], h.min(), h.max() + 1e-3, 1.0])
+
+
+@dataclass
 class RenderScene:
     camera: Camera
     sun: Sun
     volumes: list = field(default_factory=list)
+    terrain: Terrain = None
 
 
 @dataclass
@@ -221,12 +236,13 @@ def precompute(scene, settings, packed, st, preset):
         n = int(preset["ambient_directions"])
         up = fibonacci_directions(n, upper_only=True)
         radiance = np.zeros((n, 3))
-        it.sky_radiance(ref[0], ref[1], 1.0, up, sun, sun_e, sky_st, lut, ground, radiance)
+        flat, no_tf = np.zeros((2, 2)), np.zeros(it.N_TERRAIN)
+        it.sky_radiance(ref[0], ref[1], 1.0, up, sun, sun_e, sky_st, lut, ground, flat, no_tf, radiance)
         ground[3:] = 2.0 * math.pi * (radiance * up[:, 2:3]).mean(axis=0)      # cosine-weighted irradiance
         if settings.ambient:
             dirs = fibonacci_directions(n)
             radiance = np.zeros((n, 3))
-            it.sky_radiance(ref[0], ref[1], ref[2], dirs, sun, sun_e, sky_st, lut, ground, radiance)
+            it.sky_radiance(ref[0], ref[1], ref[2], dirs, sun, sun_e, sky_st, lut, ground, flat, no_tf, radiance)
             ambient = radiance.mean(axis=0)                                   # average over the sphere
     shadow, frame = np.ones((2, 2, 2), np.float32), np.zeros(it.N_FRAME)
     users = [k for k in SHADOW_KEYS if preset[k] == "volume" and (k != "air_shadows" or settings.mode == "full")]
@@ -249,6 +265,10 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
     lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame = precompute(scene, settings, packed, st, preset)
     t_pre = time.perf_counter() - t0
     cam = scene.camera.vector(width, height)
+    if scene.terrain is not None and settings.ground:
+        heights, tf = np.ascontiguousarray(scene.terrain.heights, float), scene.terrain.frame()
+    else:
+        heights, tf = np.zeros((2, 2)), np.zeros(it.N_TERRAIN)
     rgb = np.zeros((height, width, 3))
     trans = np.ones((height, width))
     depth = np.full((height, width), np.inf)
@@ -260,7 +280,7 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
             break
         row1 = min(height, row0 + tile_rows)
         it.render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pr.kind, pr.params, pr.cos_table,
-                       pr.values, l_sun_cl, ambient, ground, shadow, frame, packed.sigma, packed.mu,
+                       pr.values, l_sun_cl, ambient, ground, heights, tf, shadow, frame, packed.sigma, packed.mu,
                        packed.occupancy, packed.meta, packed.world_to_index, packed.box_min, packed.box_max, rgb,
                        trans, depth)
         if on_tile is not None:
