@@ -420,7 +420,7 @@ def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, heights, tf, out
     """Radiance of the clear sky (no clouds, no sun disk) from a point in many directions: (N, 3)."""
     no_sig = np.zeros(1, np.float32)
     no_occ = np.zeros(1, np.uint8)
-    no_meta = np.zeros((0, 8), np.int64)
+    no_meta = np.zeros((0, 12), np.int64)
     no_w2i = np.zeros((0, 3, 4))
     box = np.zeros(3)
     frame = np.zeros(N_FRAME)

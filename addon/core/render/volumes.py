@@ -11,6 +11,7 @@ from numba import njit
 from .. import bundled
 
 BRICK = 8
+SUPER = 4                   # bricks per super-brick along each axis
 
 
 @dataclass
@@ -83,7 +84,7 @@ class PackedVolumes:
     sigma: np.ndarray       # float32, all volumes one after another
     mu: np.ndarray
     occupancy: np.ndarray   # uint8, bricks whose trilinear reach holds sigma > 0
-    meta: np.ndarray        # (K, 8) int64: offset, nx, ny, nz, occ offset, bx, by, bz
+    meta: np.ndarray        # (K, 12) int64: offset, nx, ny, nz, brick offset, bx, by, bz, super offset, sx, sy, sz
     world_to_index: np.ndarray  # (K, 3, 4)
     box_min: np.ndarray     # union world box
     box_max: np.ndarray
@@ -110,13 +111,18 @@ def pack(volumes):
             near = near | np.roll(near, 1, axis) | np.roll(near, -1, axis)
         near = near[1:-1, 1:-1, 1:-1]
         occ = near.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).any(axis=(1, 3, 5)) | occ
+        # Super-bricks of SUPER^3 bricks, stored after the bricks, let the march leap over large empty regions.
+        sb = [-(-n // SUPER) for n in b]
+        padded_occ = np.zeros([n * SUPER for n in sb], bool)
+        padded_occ[:b[0], :b[1], :b[2]] = occ
+        sup = padded_occ.reshape(sb[0], SUPER, sb[1], SUPER, sb[2], SUPER).any(axis=(1, 3, 5))
         sig.append(s.ravel())
         mus.append(np.ascontiguousarray(v.mu, np.float32).ravel())
-        occs.append(occ.astype(np.uint8).ravel())
-        meta.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2]))
+        occs.append(np.concatenate([occ.astype(np.uint8).ravel(), sup.astype(np.uint8).ravel()]))
+        meta.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2], occ_offset + occ.size, sb[0], sb[1], sb[2]))
         inv.append(np.linalg.inv(v.index_to_world)[:3, :])
         offset += s.size
-        occ_offset += occ.size
+        occ_offset += occ.size + sup.size
     if volumes:
         bounds = [v.world_bounds() for v in volumes]
         box_min = np.min([b[0] for b in bounds], axis=0)
@@ -127,7 +133,7 @@ def pack(volumes):
         box_min, box_max, min_voxel, axis_voxel = np.zeros(3), np.zeros(3), 1.0, np.ones(3)
     cat = (lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt))
     return PackedVolumes(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
-                         np.array(meta, np.int64).reshape(-1, 8), np.array(inv, np.float64).reshape(-1, 3, 4),
+                         np.array(meta, np.int64).reshape(-1, 12), np.array(inv, np.float64).reshape(-1, 3, 4),
                          np.asarray(box_min, float), np.asarray(box_max, float), min_voxel, len(volumes),
                          axis_voxel)
 
@@ -166,12 +172,12 @@ def sample(sigma, mu, meta, w2i, x, y, z):
 
 
 @njit(inline="always", cache=True)
-def _axis_exit(f, g, n, brick):
-    """(distance to leave the current brick along one index axis, distance interval inside [0, n))."""
+def _axis_exit(f, g, n, cell):
+    """Index distance (in cells) to leave the current cell along one axis, moving with sign(g)."""
     if g > 1e-300:
-        return (brick + 1) * BRICK - f
+        return (cell + 1) - f
     if g < -1e-300:
-        return brick * BRICK - f
+        return cell - f
     return np.inf
 
 
@@ -204,12 +210,18 @@ def brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz):
             if t0 <= t1:
                 skip = min(skip, t0)
             continue
-        bi, bj, bk = int(fx) // BRICK, int(fy) // BRICK, int(fz) // BRICK
-        if occ[meta[k, 4] + (bi * meta[k, 6] + bj) * meta[k, 7] + bk]:
-            return True, 0.0
-        ex = _axis_exit(fx, gx, nx, bi)
-        ey = _axis_exit(fy, gy, ny, bj)
-        ez = _axis_exit(fz, gz, nz, bk)
+        size = BRICK * SUPER
+        si, sj, sk = int(fx) // size, int(fy) // size, int(fz) // size
+        if occ[meta[k, 8] + (si * meta[k, 10] + sj) * meta[k, 11] + sk]:
+            bi, bj, bk = int(fx) // BRICK, int(fy) // BRICK, int(fz) // BRICK
+            if occ[meta[k, 4] + (bi * meta[k, 6] + bj) * meta[k, 7] + bk]:
+                return True, 0.0
+            size = BRICK
+        else:
+            bi, bj, bk = si, sj, sk
+        ex = _axis_exit(fx / size, gx, nx, bi) * size
+        ey = _axis_exit(fy / size, gy, ny, bj) * size
+        ez = _axis_exit(fz / size, gz, nz, bk) * size
         skip = min(skip, ex / gx if ex != np.inf else np.inf, ey / gy if ey != np.inf else np.inf,
                    ez / gz if ez != np.inf else np.inf)
     return False, skip
