@@ -18,6 +18,7 @@ from ..genres import DATA_DIR
 
 MODES = ("full", "simplified")
 MAX_SHADOW_NODES = 24_000_000
+MAX_SHADOW_COARSENING = 2.0
 
 
 @functools.cache
@@ -248,6 +249,10 @@ def precompute(scene, settings, packed, st, preset):
     users = [k for k in SHADOW_KEYS if preset[k] == "volume" and (k != "air_shadows" or settings.mode == "full")]
     if packed.count and st[it.S_CLOUDS] and users:
         shadow, frame = shadow_volume(packed, sun[:3], preset)
+        if frame[3] > MAX_SHADOW_COARSENING * preset["shadow_voxels"] * packed.min_voxel:
+            # The memory cap made the volume too coarse for this scene (very wide or very fine volumes):
+            # cloud samples march exact sun rays instead.
+            st[it.S_EXACT_CLOUD_SHADOW] = 1.0
     return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame
 
 
