@@ -243,3 +243,13 @@ def test_height_field_terrain_is_hit_and_lit_by_its_slope():
         # Lambertian: albedo / pi * irradiance * cos(incidence), no air, no ambient.
         assert out.rgb[4, 4, 0] == pytest.approx(0.5 / math.pi * math.sin(angle), rel=1e-3)
     assert facing.depth[4, 4] < 10000.0
+
+
+def test_pixel_step_resamples_a_smooth_image():
+    scene = R.RenderScene(R.Camera.look_at((0, 0, 100), (0, 1000, 300), focal_mm=20.0), R.Sun(30, 90), [])
+    every = R.render(scene, R.RenderSettings(quality="draft", preset_overrides={"pixel_step": 1}), 64, 48)
+    coarse = R.render(scene, R.RenderSettings(quality="draft", preset_overrides={"pixel_step": 4}), 64, 48)
+    assert coarse.rgb.shape == every.rgb.shape and coarse.depth.shape == every.depth.shape
+    assert coarse.stats["pixel_step"] == 4
+    sky = every.rgb[30:]                                   # above the horizon: a smooth gradient
+    assert np.abs(coarse.rgb[30:] - sky).max() < 0.05 * sky.max()

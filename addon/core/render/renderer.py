@@ -145,6 +145,37 @@ class RenderOutput:
     stats: dict
 
 
+def _upsample(image, width, height):
+    """Bilinear resampling of a (h, w, ...) image to (height, width, ...), pixel centres aligned."""
+    h, w = image.shape[:2]
+    y = np.clip((np.arange(height) + 0.5) * h / height - 0.5, 0, h - 1)
+    x = np.clip((np.arange(width) + 0.5) * w / width - 0.5, 0, w - 1)
+    y0, x0 = np.minimum(y.astype(int), h - 2 if h > 1 else 0), np.minimum(x.astype(int), w - 2 if w > 1 else 0)
+    y1, x1 = np.minimum(y0 + 1, h - 1), np.minimum(x0 + 1, w - 1)
+    fy, fx = (y - y0).reshape(-1, 1), (x - x0).reshape(1, -1)
+    if image.ndim == 3:
+        fy, fx = fy[..., None], fx[..., None]
+    top = image[y0][:, x0] * (1 - fx) + image[y0][:, x1] * fx
+    bottom = image[y1][:, x0] * (1 - fx) + image[y1][:, x1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def _render_subsampled(scene, settings, width, height, scale, progress, should_cancel, on_tile):
+    """Render one ray per scale x scale pixels and resample bilinearly (depth: nearest), for fast previews."""
+    low = RenderSettings(**{**vars(settings), "preset_overrides": {**settings.preset_overrides, "pixel_step": 1}})
+    w, h = -(-width // scale), -(-height // scale)
+    out = render(scene, low, w, h, progress=progress, should_cancel=should_cancel)
+    rgb = _upsample(out.rgb, width, height)
+    trans = _upsample(out.transmittance, width, height)
+    rows = np.minimum((np.arange(height) * h) // height, h - 1)
+    cols = np.minimum((np.arange(width) * w) // width, w - 1)
+    depth = out.depth[rows][:, cols]
+    if on_tile is not None:
+        on_tile(0, height, rgb, trans, depth)
+    stats = dict(out.stats, width=width, height=height, pixel_step=scale)
+    return RenderOutput(rgb, trans, depth, stats)
+
+
 @functools.cache
 def _lut():
     return atm.transmittance_lut()
@@ -264,6 +295,9 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
     if width < 1 or height < 1:
         raise ValueError(f"image size must be at least 1 x 1, got {width} x {height}")
     preset = settings.preset()
+    scale = int(preset.get("pixel_step", 1))
+    if scale > 1 and min(width, height) >= 2 * scale:
+        return _render_subsampled(scene, settings, width, height, scale, progress, should_cancel, on_tile)
     t0 = time.perf_counter()
     packed = vol.pack(scene.volumes if settings.clouds else [])
     st = _settings_vector(settings, preset, packed)
