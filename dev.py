@@ -74,6 +74,20 @@ def build(out_dir=ROOT / "dist"):
     return out_dir
 
 
+def link_checkout_as_extension(bpy, user_resources):
+    """Inside a bpy session: link this checkout into a local extensions repository ("dev") and enable it as
+    ``bl_ext.dev.multigenre_clouds`` (used by the headless examples and the tests)."""
+    repo_dir = Path(user_resources) / "dev_extensions"
+    repo_dir.mkdir(parents=True, exist_ok=True)
+    link = repo_dir / "multigenre_clouds"
+    if not link.exists():
+        link.symlink_to(ROOT, target_is_directory=True)
+    if "dev" not in {r.module for r in bpy.context.preferences.extensions.repos}:
+        bpy.context.preferences.extensions.repos.new(name="dev", module="dev", custom_directory=str(repo_dir),
+                                                     source="USER")
+    bpy.ops.preferences.addon_enable(module="bl_ext.dev.multigenre_clouds")
+
+
 def main(argv):
     command = argv[0] if argv else ""
     if command not in ("run", "test", "build", "bench"):

@@ -21,15 +21,9 @@ from mathutils import Vector  # noqa: E402
 
 def enable_extension():
     """Link this checkout into a local extensions repository and enable it."""
-    repo_dir = Path(os.environ["BLENDER_USER_RESOURCES"]) / "dev_extensions"
-    repo_dir.mkdir(parents=True, exist_ok=True)
-    link = repo_dir / "multigenre_clouds"
-    if not link.exists():
-        link.symlink_to(REPO, target_is_directory=True)
-    if "dev" not in {r.module for r in bpy.context.preferences.extensions.repos}:
-        bpy.context.preferences.extensions.repos.new(name="dev", module="dev", custom_directory=str(repo_dir),
-                                                     source="USER")
-    bpy.ops.preferences.addon_enable(module="bl_ext.dev.multigenre_clouds")
+    sys.path.insert(0, str(REPO))
+    import dev
+    dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
 
 
 def sun_vector(elevation_deg, azimuth_deg):

@@ -31,15 +31,8 @@ def small_sky():
 def blender():
     """bpy with this checkout enabled as the extension ``bl_ext.dev.multigenre_clouds``."""
     import bpy
-    repo_dir = Path(os.environ["BLENDER_USER_RESOURCES"]) / "dev_extensions"
-    repo_dir.mkdir(parents=True, exist_ok=True)
-    link = repo_dir / "multigenre_clouds"
-    if not link.exists():
-        link.symlink_to(REPO, target_is_directory=True)
-    if "dev" not in {r.module for r in bpy.context.preferences.extensions.repos}:
-        bpy.context.preferences.extensions.repos.new(name="dev", module="dev", custom_directory=str(repo_dir),
-                                                     source="USER")
-    bpy.ops.preferences.addon_enable(module="bl_ext.dev.multigenre_clouds")
+    import dev
+    dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
     return bpy
 
 
