@@ -204,18 +204,18 @@ def shadow_volume(packed, sun, preset):
                         for y in (packed.box_min[1], packed.box_max[1]) for z in (packed.box_min[2], packed.box_max[2])])
     cell = preset["shadow_voxels"] * packed.min_voxel
     step = preset["shadow_step_voxels"] * packed.min_voxel
-    lo = corners @ np.stack([u, v, w], axis=1)
-    lo_min, lo_max = lo.min(axis=0) - cell, lo.max(axis=0) + cell
-    dims = [int(math.ceil((lo_max[0] - lo_min[0]) / cell)) + 1, int(math.ceil((lo_max[1] - lo_min[1]) / cell)) + 1,
-            int(math.ceil((lo_max[2] - lo_min[2]) / step)) + 1]
+    light = corners @ np.stack([u, v, w], axis=1)           # the box's corners in light space
+    lo, hi = light.min(axis=0) - cell, light.max(axis=0) + cell
+
+    def dims_for(cell, step):
+        return [int(math.ceil(extent / size)) + 1 for extent, size in zip(hi - lo, (cell, cell, step))]
+
+    dims = dims_for(cell, step)
     scale = (np.prod(dims, dtype=float) / MAX_SHADOW_NODES) ** (1.0 / 3.0)
     if scale > 1.0:                                   # keep the table within memory
-        cell *= scale
-        step *= scale
-        dims = [int(math.ceil((lo_max[0] - lo_min[0]) / cell)) + 1,
-                int(math.ceil((lo_max[1] - lo_min[1]) / cell)) + 1,
-                int(math.ceil((lo_max[2] - lo_min[2]) / step)) + 1]
-    frame = np.concatenate([[lo_min[0], lo_min[1], lo_min[2], cell, step], u, v, w])
+        cell, step = cell * scale, step * scale
+        dims = dims_for(cell, step)
+    frame = np.concatenate([[lo[0], lo[1], lo[2], cell, step], u, v, w])
     shadow = np.ones(dims, np.float32)
     it.build_shadow(shadow, frame, packed.sigma, packed.mu, packed.occupancy, packed.meta, packed.world_to_index)
     return shadow, frame
