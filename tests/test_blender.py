@@ -131,7 +131,6 @@ def _engine_scene(blender, scene, tmp_path):
 
 def test_render_engine_renders_the_scene_like_the_core(blender, empty_scene, tmp_path):
     from addon.core.render import renderer
-    from addon.blender import engine as _  # noqa: F401  (import check of the glue without bpy.ops)
     _engine_scene(blender, empty_scene, tmp_path)
     empty_scene.render.image_settings.file_format = "OPEN_EXR"
     empty_scene.render.filepath = str(tmp_path / "engine.exr")

@@ -12,11 +12,12 @@ from pathlib import Path
 import numba
 
 
-def _cache_dir():
+def cache_root():
+    """Where the project caches what it computes once (compiled kernels, the Mie phase table)."""
     base = os.environ.get("MULTIGENRE_CACHE_DIR")
-    if not base:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
-    return Path(base) / ("numba-" + __name__.replace(".", "_"))
+    if base:
+        return Path(base)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
 
 
-numba.config.CACHE_DIR = str(_cache_dir())
+numba.config.CACHE_DIR = str(cache_root() / ("numba-" + __name__.replace(".", "_")))

@@ -8,11 +8,11 @@ computed with miepython, is the accuracy reference.
 """
 import hashlib
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 from numba import njit
+
+from .. import cache_root
 
 INV_4PI = 1.0 / (4.0 * math.pi)
 
@@ -133,18 +133,13 @@ def sphere_integral(phase, n=200001):
 
 # ------------------------------------------------------------------ exact Lorenz-Mie reference
 
-def _cache_dir():
-    base = os.environ.get("MULTIGENRE_CACHE_DIR")
-    return Path(base) if base else Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
-
-
 def mie_table(r_eff_um=10.0, v_eff=0.1, wavelength_um=0.55, n_water=1.333, n_theta=2400, n_radii=96):
     """Phase function of a gamma distribution of water droplets (effective radius and variance, Hansen and Travis
     1974), by Lorenz-Mie theory (miepython), weighted by scattering cross-section; cached on disk.
 
     Returns (cos_theta ascending, values in 1/sr), normalised to 1 over the sphere."""
     key = f"{r_eff_um}-{v_eff}-{wavelength_um}-{n_water}-{n_theta}-{n_radii}"
-    path = _cache_dir() / f"mie_phase_{hashlib.sha1(key.encode()).hexdigest()[:12]}.npz"
+    path = cache_root() / f"mie_phase_{hashlib.sha1(key.encode()).hexdigest()[:12]}.npz"
     if path.exists():
         data = np.load(path)
         return data["cos"], data["values"]
