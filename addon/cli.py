@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from .core import bake as bake_mod
+from .core import sequence
 from .core import sky as sky_mod
 from .core import vdb
 
@@ -22,40 +23,55 @@ class _Progress:
         self.stream.write("\n")
 
 
+def _frames(args, sky):
+    """The frames asked for: --frames, else the sky's current frame."""
+    if args.frames is None:
+        return [sky.current_frame]
+    return list(sequence.parse_frames(args.frames))
+
+
 def _bake(args):
     sky = sky_mod.load(args.sky)
     if args.memory_budget is not None:
         sky.memory_budget_gb = args.memory_budget
+    frames = _frames(args, sky)
     progress = _Progress(sys.stderr) if not args.quiet else None
-    try:
-        result = bake_mod.bake(sky, progress=progress)
-    finally:
+
+    def report(frame, path, result):
         if progress:
             progress.close()
-    for w in result.warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    out = vdb.write(result, args.output)
-    s = result.stats
-    print(f"wrote {out}: {s['voxels_active']} active voxels in {s['bricks_nonempty']} leaves "
-          f"({s['bricks_evaluated']}/{s['bricks_total']} bricks evaluated) in {s['seconds']:.2f} s", file=sys.stderr)
+        for w in result.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+        s = result.stats
+        reused = f", reused {', '.join(s['parts_reused'])}" if s["parts_reused"] else ""
+        print(f"wrote {path}: {s['voxels_active']} active voxels in {s['bricks_nonempty']} leaves "
+              f"({s['bricks_evaluated']}/{s['bricks_total']} bricks evaluated{reused}) in {s['seconds']:.2f} s",
+              file=sys.stderr)
+    sequence.bake_frames(sky, frames, args.output, progress=progress, on_frame=report)
     return 0
 
 
 def _render(args):
     from .core.render import from_sky, image, renderer
     sky = sky_mod.load(args.sky)
-    scene = from_sky.scene(sky)
+    frames = _frames(args, sky)
+    paths = [sequence.frame_path(args.output, f, len(frames)) for f in frames]
     settings = from_sky.settings(sky, mode=args.mode, quality=args.quality)
-    progress = _Progress(sys.stderr, "rendering") if not args.quiet else None
-    out = renderer.render(scene, settings, args.width, args.height,
-                          progress=(lambda f: progress(f, "")) if progress else None)
-    if progress:
-        progress.close()
-    if not (np.isfinite(out.rgb).all()):
-        raise ValueError("the render produced non-finite values")
-    path = image.write(out, args.output, exposure_ev=sky.render.exposure_ev, irradiance=sky.sun.irradiance)
-    print(f"wrote {path}: {args.width}x{args.height}, {settings.mode} mode, {settings.quality} quality, "
-          f"{out.stats['seconds']:.2f} s", file=sys.stderr)
+    cache = bake_mod.BakeCache()
+    for frame, path in zip(frames, paths):
+        sky_f = sky.at_frame(frame)
+        baked = bake_mod.bake(sky_f, cache=cache) if sky_f.genres else None
+        scene = from_sky.scene(sky_f, baked=baked)
+        progress = _Progress(sys.stderr, f"rendering frame {frame}") if not args.quiet else None
+        out = renderer.render(scene, settings, args.width, args.height,
+                              progress=(lambda f: progress(f, "")) if progress else None)
+        if progress:
+            progress.close()
+        if not (np.isfinite(out.rgb).all()):
+            raise ValueError("the render produced non-finite values")
+        path = image.write(out, path, exposure_ev=sky.render.exposure_ev, irradiance=sky.sun.irradiance)
+        print(f"wrote {path}: {args.width}x{args.height}, {settings.mode} mode, {settings.quality} quality, "
+              f"{out.stats['seconds']:.2f} s", file=sys.stderr)
     return 0
 
 
@@ -75,6 +91,8 @@ def parser():
                                    "and 'mu', in world-space metres.")
     b.add_argument("sky", type=Path, help="sky description file (.toml)")
     b.add_argument("-o", "--output", type=Path, required=True, help="output .vdb path (written atomically)")
+    b.add_argument("--frames", metavar="A-B",
+                   help="bake frames A to B of the sky's animation; put #### in the output name for the number")
     b.add_argument("--memory-budget", type=float, metavar="GIB",
                    help="refuse bakes estimated above this many GiB (default: the sky file's, else 8)")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress line")
@@ -87,6 +105,8 @@ def parser():
                    help="output image: .exr (linear radiance, cloud_transmittance, depth) or .png (view transform)")
     r.add_argument("--width", type=_positive_int, default=960, help="image width in pixels (default 960)")
     r.add_argument("--height", type=_positive_int, default=540, help="image height in pixels (default 540)")
+    r.add_argument("--frames", metavar="A-B",
+                   help="render frames A to B of the sky's animation; put #### in the output name for the number")
     r.add_argument("--mode", choices=("full", "simplified"), help="the paper's full or simplified mode")
     r.add_argument("--quality", choices=("draft", "default", "high", "reference"), help="quality preset")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
@@ -106,6 +126,13 @@ def main(argv=None):
     if args.command == "render" and args.output.suffix.lower() not in (".exr", ".png"):
         print(f"error: --output must end in .exr or .png, got {args.output}", file=sys.stderr)
         return 2
+    if args.frames is not None:
+        try:
+            frames = sequence.parse_frames(args.frames)
+            sequence.frame_path(args.output, frames[0], len(frames))
+        except ValueError as exc:
+            print(f"error: --frames: {exc}", file=sys.stderr)
+            return 2
     if args.command == "bake" and args.memory_budget is not None and not args.memory_budget > 0:
         print(f"error: --memory-budget must be above 0, got {args.memory_budget}", file=sys.stderr)
         return 2

@@ -9,6 +9,12 @@ Culling, coarse to fine:
 3. inside a kept brick, columns with zero coverage or outside the band are
    skipped, then voxels are evaluated.
 Only bricks with a non-zero voxel are kept in the result.
+
+Each layer genre (and the cumulonimbus cells together) is evaluated as its
+own part, and the parts are summed brick by brick.  A :class:`BakeCache`
+keeps the parts of the last bake: baking the next frame of an animation
+re-evaluates only the genres whose inputs changed (coverage, wind shift,
+parameters), which is what makes frame-range bakes cheap when few genres move.
 """
 import hashlib
 import json
@@ -42,6 +48,7 @@ class BakePlan:
     params: np.ndarray          # (G, P)
     offsets: np.ndarray         # (G, streams, octaves, 3)
     coverage: np.ndarray        # (G, nx, ny) float32
+    shifts: np.ndarray          # (G, 2) metres the wind has carried each genre
     zoff: np.ndarray            # (nx, ny) float64, filtered terrain elevation
     origins: np.ndarray         # (B, 3) int64, candidate bricks
     masks: np.ndarray           # (B, G) bool: layer genres to evaluate in each brick
@@ -67,6 +74,7 @@ class CumulonimbusCells:
     centres: np.ndarray         # (C, 2)
     offsets: np.ndarray         # (C, streams, octaves, 3)
     boxes: np.ndarray           # (C, 6)
+    shifts: np.ndarray          # (C, 2) metres the wind has carried each cell
     coverage: np.ndarray        # (nx, ny) float32, the entries' coverage combined (max)
 
 
@@ -96,18 +104,24 @@ class BakeResult:
 
 def params_hash(sky):
     """SHA-256 of everything that determines the grids (genres, coverage sources, domain, seed, terrain)."""
+    def digest(image, array):
+        if image is not None:
+            return hashlib.sha256(image.read_bytes()).hexdigest()
+        if array is not None:
+            return hashlib.sha256(np.ascontiguousarray(array, np.float64).tobytes()).hexdigest()
+        return None
+
     def cov(c):
-        d = {k: v for k, v in vars(c).items() if k not in ("image", "array")}
-        if c.image is not None:
-            d["image_sha256"] = hashlib.sha256(c.image.read_bytes()).hexdigest()
-        if c.array is not None:
-            d["array_sha256"] = hashlib.sha256(np.ascontiguousarray(c.array, np.float64).tobytes()).hexdigest()
+        d = {k: v for k, v in vars(c).items() if k not in ("image", "array", "keys")}
+        d["map_sha256"] = digest(c.image, c.array)
+        d["keys"] = [(k.frame, digest(k.image, k.array)) for k in c.keys]
         return d
     terrain_doc = {k: str(v) for k, v in vars(sky.terrain).items() if k != "array"}
     if sky.terrain.array is not None:
         terrain_doc["array_sha256"] = hashlib.sha256(np.ascontiguousarray(sky.terrain.array, np.float64)).hexdigest()
     doc = {
         "model": MODEL_VERSION, "seed": sky.seed, "domain": vars(sky.domain), "terrain": terrain_doc,
+        "frame": sky.current_frame, "shifts": [sky.shift_of(g) for g in sky.genres],
         "upper_wind": sky.wind.upper_velocity,
         "genres": [{"key": g.key, "genre": g.genre, "species": g.species, "density": g.density, "params": g.params,
                     "cells": g.cells, "coverage": cov(g.coverage)} for g in sky.genres],
@@ -147,7 +161,8 @@ def plan(sky):
     for g in sky.genres:
         if g.params["sigma"] * g.density <= 0.0:
             continue
-        c = coverage_mod.sample(g.coverage, dom, sky.seed, g.number * 16 + 15, warnings)
+        c = coverage_mod.sample(g.coverage, dom, sky.seed, g.number * 16 + 15, warnings,
+                                frame=sky.current_frame, shift=sky.shift_of(g))
         if c.max() > 0:
             kept.append(g)
             covs.append(c)
@@ -159,6 +174,7 @@ def plan(sky):
     params = np.zeros((len(layers), n_params))
     offsets = np.zeros((len(layers), layer.N_STREAMS, layer.MAX_OCTAVES, 3))
     coverage = np.zeros((len(layers), nx, ny), np.float32)
+    shifts = np.array([sky.shift_of(g) for g, _ in layers], np.float64).reshape(len(layers), 2)
     masks = np.zeros((nbx, nby, nbz, len(layers)), bool)
     for gi, (g, c) in enumerate(layers):
         params[gi] = genre_table.pack(dict(g.params, sigma=g.params["sigma"] * g.density))
@@ -173,8 +189,8 @@ def plan(sky):
     origins = np.stack([bx, by, bz], axis=1).astype(np.int64) * BRICK
     memory = (coverage.nbytes * 2 + zoff.nbytes + masks.nbytes + origins.nbytes
               + int(len(origins) * _BRICK_BYTES * _WRITE_FACTOR))
-    return BakePlan(sky, [g for g, _ in layers], params, offsets, coverage, zoff, origins, masks[bx, by, bz],
-                    shape, memory, cells, warnings)
+    return BakePlan(sky, [g for g, _ in layers], params, offsets, coverage, shifts, zoff, origins,
+                    masks[bx, by, bz], shape, memory, cells, warnings)
 
 
 def _footprints(field2d, shape, reduce, pad_mode="constant"):
@@ -221,11 +237,12 @@ def _box_bricks(boxes, dom, shape):
 def _cumulonimbus_cells(sky, storms, zoff, warnings):
     from . import cumulonimbus
     dom = sky.domain
-    rows, centres, offsets, per_cell = [], [], [], []
+    rows, centres, offsets, per_cell, shifts = [], [], [], [], []
     combined = np.zeros(storms[0][1].shape, np.float32)
     for g, cov in storms:
         combined = np.maximum(combined, cov)
-        cells = list(g.cells)
+        shift = sky.shift_of(g)
+        cells = [(x + shift[0], y + shift[1]) for x, y in g.cells]     # given at frame_start, carried by the wind
         if not cells and g.coverage.source == "constant":
             cells = [((dom.x[0] + dom.x[1]) / 2, (dom.y[0] + dom.y[1]) / 2)]
         elif not cells:
@@ -239,11 +256,12 @@ def _cumulonimbus_cells(sky, storms, zoff, warnings):
             centres.append(centre)
             offsets.append(cumulonimbus.offsets_for(sky.seed, g.number, ci))
             per_cell.append(p)
+            shifts.append(shift)
     if not rows:
         return None
     boxes = cumulonimbus.cell_boxes(per_cell, centres, sky.wind.upper_velocity, (zoff.min(), zoff.max()))
     return CumulonimbusCells([g for g, _ in storms], np.array(rows), np.array(centres, np.float64),
-                             np.array(offsets), boxes, combined)
+                             np.array(offsets), boxes, np.array(shifts, np.float64), combined)
 
 
 def dense_plan(sky):
@@ -258,51 +276,145 @@ def dense_plan(sky):
     return p
 
 
-def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024):
-    """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
-    ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off."""
-    t0 = time.perf_counter()
-    p = dense_plan(sky) if dense else plan(sky)
-    _check_budget(sky, p.memory_bytes)
-    dom = sky.domain
+@dataclass
+class _Part:
+    """One genre's contribution: its non-empty bricks with sigma and sigma * mu (not yet divided)."""
+    origins: np.ndarray
+    sigma: np.ndarray
+    smu: np.ndarray
+
+
+class BakeCache:
+    """The parts of the last bake, by a hash of their inputs; pass the same cache to each frame's bake."""
+
+    def __init__(self):
+        self.parts = {}
+
+    def nbytes(self):
+        return sum(p.sigma.nbytes + p.smu.nbytes for p in self.parts.values())
+
+
+def _digest(*arrays_and_values):
+    h = hashlib.sha256()
+    for a in arrays_and_values:
+        h.update(np.ascontiguousarray(a).tobytes() if isinstance(a, np.ndarray) else repr(a).encode())
+        h.update(b"|")
+    return h.hexdigest()
+
+
+class _Unit:
+    """A part to evaluate: one layer genre, or all the cumulonimbus cells."""
+
+    def __init__(self, name, key, origins, evaluate):
+        self.name, self.key, self.origins, self.evaluate = name, key, origins, evaluate
+
+
+def _units(p, dense):
+    dom = p.sky.domain
     nx, ny, nz = p.shape
+    grid = (dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz)
+    common = (grid, dense, _digest(p.zoff))
+    units = []
+    for gi, g in enumerate(p.layers):
+        sl = slice(gi, gi + 1)
+
+        def run(o, sig, smu, sl=sl):
+            ones = np.ones((len(o), 1), bool)
+            layer.evaluate_bricks(o, ones, p.params[sl], p.offsets[sl], p.coverage[sl], p.shifts[sl], p.zoff,
+                                  *grid, sig, smu, not dense)
+        key = _digest("layer", common, p.params[gi], p.offsets[gi], p.coverage[gi], p.shifts[gi])
+        units.append(_Unit(g.key, key, p.origins[p.masks[:, gi]], run))
+    if p.cells is not None:
+        from . import cumulonimbus
+        c = p.cells
+        upper = np.asarray(p.sky.wind.upper_velocity, np.float64)
+        o = p.origins if dense else p.origins[_box_bricks(c.boxes, dom, p.shape)[tuple((p.origins // BRICK).T)]]
+
+        def run(o, sig, smu):
+            cumulonimbus.evaluate_bricks(o, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, p.zoff,
+                                         upper, *grid, sig, smu)
+        key = _digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, upper)
+        units.append(_Unit(",".join(g.key for g in c.layers), key, o, run))
+    return units
+
+
+def _evaluate(unit, chunk_bricks, done, total, progress, should_cancel):
     keep_o, keep_s, keep_m = [], [], []
-    n = len(p.origins)
-    for start in range(0, max(n, 1), chunk_bricks):
+    n = len(unit.origins)
+    for start in range(0, n, chunk_bricks):
         if should_cancel is not None and should_cancel():
             raise BakeCancelled("bake cancelled")
-        stop = min(n, start + chunk_bricks)
-        if stop <= start:
-            break
-        o = np.ascontiguousarray(p.origins[start:stop])
-        sig = np.zeros((stop - start, BRICK, BRICK, BRICK), np.float32)
-        mu = np.zeros_like(sig)
-        if p.layers:
-            layer.evaluate_bricks(o, np.ascontiguousarray(p.masks[start:stop]), p.params, p.offsets, p.coverage,
-                                  p.zoff, dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu,
-                                  not dense)
-        if p.cells is not None:
-            from . import cumulonimbus
-            c = p.cells
-            cumulonimbus.evaluate_bricks(o, c.params, c.centres, c.offsets, c.boxes, c.coverage, p.zoff,
-                                         np.asarray(sky.wind.upper_velocity, np.float64), dom.x[0], dom.y[0],
-                                         dom.z[0], dom.voxel_size, nx, ny, nz, sig, mu)
-        _finish_mu(sig, mu)
+        o = np.ascontiguousarray(unit.origins[start:start + chunk_bricks])
+        sig = np.zeros((len(o), BRICK, BRICK, BRICK), np.float32)
+        smu = np.zeros_like(sig)
+        unit.evaluate(o, sig, smu)
         nonempty = sig.reshape(len(sig), -1).max(axis=1) > 0
         keep_o.append(o[nonempty])
         keep_s.append(sig[nonempty])
-        keep_m.append(mu[nonempty])
+        keep_m.append(smu[nonempty])
         if progress is not None:
-            progress(stop / n, f"{stop}/{n} bricks")
+            done += len(o)
+            progress(done / total, f"{unit.name}: {done}/{total} bricks")
+    if not keep_o:
+        empty = np.zeros((0, BRICK, BRICK, BRICK), np.float32)
+        return _Part(np.zeros((0, 3), np.int64), empty, empty.copy()), done
+    return _Part(np.concatenate(keep_o), np.concatenate(keep_s), np.concatenate(keep_m)), done
+
+
+def _merge(parts, shape):
+    """Sum the parts brick by brick, in part order; bricks sorted by their position."""
+    if not parts:
+        empty = np.zeros((0, BRICK, BRICK, BRICK), np.float32)
+        return np.zeros((0, 3), np.int64), empty, empty.copy()
+    nby, nbz = -(-shape[1] // BRICK), -(-shape[2] // BRICK)
+    all_origins = np.concatenate([q.origins for q in parts])
+    b = all_origins // BRICK
+    ids = (b[:, 0] * nby + b[:, 1]) * nbz + b[:, 2]
+    unique, inverse = np.unique(ids, return_inverse=True)
+    sigma = np.zeros((len(unique), BRICK, BRICK, BRICK), np.float32)
+    smu = np.zeros_like(sigma)
+    start = 0
+    for q in parts:
+        rows = inverse[start:start + len(q.origins)]     # unique within a part, so += is safe
+        sigma[rows] += q.sigma
+        smu[rows] += q.smu
+        start += len(q.origins)
+    origins = np.stack([unique // (nby * nbz), unique // nbz % nby, unique % nbz], axis=1).astype(np.int64) * BRICK
+    return origins, sigma, smu
+
+
+def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024, cache=None):
+    """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
+    ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off.
+    ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change."""
+    t0 = time.perf_counter()
+    p = dense_plan(sky) if dense else plan(sky)
+    _check_budget(sky, p.memory_bytes)
+    units = _units(p, dense)
+    known = cache.parts if cache is not None else {}
+    todo = [u for u in units if u.key not in known]
+    total = max(1, sum(len(u.origins) for u in todo))
+    done = 0
+    parts = {}
+    for u in units:
+        if u.key in known:
+            parts[u.key] = known[u.key]
+        else:
+            parts[u.key], done = _evaluate(u, chunk_bricks, done, total, progress, should_cancel)
     if should_cancel is not None and should_cancel():
         raise BakeCancelled("bake cancelled")
-    origins = np.concatenate(keep_o) if keep_o else np.zeros((0, 3), np.int64)
-    sigma = np.concatenate(keep_s) if keep_s else np.zeros((0, BRICK, BRICK, BRICK), np.float32)
-    mu = np.concatenate(keep_m) if keep_m else np.zeros_like(sigma)
+    if cache is not None:
+        cache.parts = parts
+    origins, sigma, mu = _merge([parts[u.key] for u in units], p.shape)
+    _finish_mu(sigma, mu)
+    if progress is not None:
+        progress(1.0, f"{len(origins)} bricks")
     seconds = time.perf_counter() - t0
     stats = {
-        "bricks_total": p.brick_count_total, "bricks_evaluated": n, "bricks_nonempty": len(origins),
-        "voxels_active": int((sigma > 0).sum()), "seconds": seconds, "memory_estimate_bytes": p.memory_bytes,
+        "bricks_total": p.brick_count_total, "bricks_evaluated": sum(len(u.origins) for u in todo),
+        "bricks_nonempty": len(origins), "voxels_active": int((sigma > 0).sum()), "seconds": seconds,
+        "memory_estimate_bytes": p.memory_bytes,
+        "parts_evaluated": [u.name for u in todo], "parts_reused": [u.name for u in units if u not in todo],
     }
     return BakeResult(sky, p.shape, origins, sigma, mu, p.genres, params_hash(sky), stats, p.warnings)
 

@@ -1,4 +1,13 @@
-"""Coverage C_t(x, y) of each genre, sampled at the voxel columns of the domain."""
+"""Coverage C_t(x, y) of each genre, sampled at the voxel columns of the domain.
+
+Keyed coverage is interpolated between the maps of the two keys around the
+frame (linear, smoothstep, or held constant), before the first key it is the
+first map, after the last the last.  The wind carries the map: at a shift s
+(wind x elapsed time) the coverage at x is the map's value at x - s.
+"""
+import functools
+import os
+
 import numpy as np
 
 from . import maps, noise
@@ -8,10 +17,10 @@ class CoverageError(ValueError):
     pass
 
 
-def _procedural(cov, domain, seed, stream):
+def _procedural(cov, domain, seed, stream, shift):
     """Perlin fBm over x-y, thresholded so that about ``amount`` of the plane is covered."""
     xs, ys = maps.column_centres(domain)
-    gx, gy = np.meshgrid(xs / cov.scale_m, ys / cov.scale_m, indexing="ij")
+    gx, gy = np.meshgrid((xs - shift[0]) / cov.scale_m, (ys - shift[1]) / cov.scale_m, indexing="ij")
     pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, 0.37)], axis=1)
     field = noise.fbm_perlin_points(pts, octaves=4, seed=seed, stream=stream).reshape(gx.shape)
     # The threshold comes from a fixed sample of the noise, so it does not depend on the domain.
@@ -28,17 +37,79 @@ def _procedural(cov, domain, seed, stream):
     return t * t * (3 - 2 * t)
 
 
-def sample(cov, domain, seed=0, stream=0, warnings=None):
+@functools.lru_cache(maxsize=64)
+def _read(path, channel, mtime_ns):
+    image = maps.read_image(path, channel)
+    image.setflags(write=False)
+    return image
+
+
+def read_map(path, channel=0):
+    """A coverage image file as a 2-D array (cached while the file is unchanged)."""
+    return _read(str(path), channel, os.stat(path).st_mtime_ns)
+
+
+def _key_map(key, channel):
+    return read_map(key.image, channel) if key.array is None else np.asarray(key.array, np.float64)
+
+
+def key_weights(keys, frame, interpolation="linear"):
+    """The keys around ``frame`` and the weight of the second: (i, j, w) with map = (1 - w) K_i + w K_j."""
+    frames = [k.frame for k in keys]
+    if frame <= frames[0]:
+        return 0, 0, 0.0
+    if frame >= frames[-1]:
+        return len(keys) - 1, len(keys) - 1, 0.0
+    j = int(np.searchsorted(frames, frame, side="right"))
+    i = j - 1
+    t = (frame - frames[i]) / (frames[j] - frames[i])
+    if interpolation == "constant":
+        t = 0.0
+    elif interpolation == "smooth":
+        t = t * t * (3.0 - 2.0 * t)
+    return i, j, t
+
+
+def keyed_map(cov, frame):
+    """The coverage map of keyed coverage at a frame (before the wind moves it)."""
+    if not cov.keys:
+        raise CoverageError("keyed coverage has no keys")
+    shapes = {}
+    for n, key in enumerate(cov.keys):
+        shape = _key_map(key, cov.channel).shape
+        shapes.setdefault(shape, n)
+        if len(shapes) > 1:
+            first = next(iter(shapes))
+            raise CoverageError(f"coverage key {n} ({_label(key)}) is {shape[1]}x{shape[0]} pixels but key 0 "
+                                f"({_label(cov.keys[0])}) is {first[1]}x{first[0]}: all keys of a genre must "
+                                f"have the same size")
+    i, j, w = key_weights(cov.keys, frame, cov.interpolation)
+    a = _key_map(cov.keys[i], cov.channel)
+    return a if w == 0.0 else (1.0 - w) * a + w * _key_map(cov.keys[j], cov.channel)
+
+
+def _label(key):
+    return str(key.image) if key.array is None else f"array at frame {key.frame:g}"
+
+
+def _map_of(cov, frame):
+    if cov.source == "image":
+        return read_map(cov.image, cov.channel), str(cov.image)
+    if cov.source == "array":
+        return np.asarray(cov.array, float), "array"
+    return keyed_map(cov, frame), f"keys at frame {frame:g}"
+
+
+def sample(cov, domain, seed=0, stream=0, warnings=None, frame=0.0, shift=(0.0, 0.0)):
     """Coverage of one genre at voxel columns, shape (nx, ny), float32 in [0, 1].
 
-    Values outside [0, 1] are clamped and reported in ``warnings`` (a list);
-    NaN is an error."""
+    ``frame`` picks between keys; ``shift`` (m) is how far the wind has carried the map.  Values outside
+    [0, 1] are clamped and reported in ``warnings`` (a list); NaN is an error."""
     nx, ny, _ = domain.shape()
     if cov.source == "constant":
         field = np.full((nx, ny), cov.value)
-    elif cov.source in ("image", "array"):
-        img = maps.read_image(cov.image, cov.channel) if cov.source == "image" else np.asarray(cov.array, float)
-        label = cov.image if cov.source == "image" else "array"
+    elif cov.source in ("image", "array", "keys"):
+        img, label = _map_of(cov, frame)
         if img.ndim != 2 or img.size == 0:
             raise CoverageError(f"coverage {label}: must be a non-empty 2-D map, got shape {img.shape}")
         if np.isnan(img).any():
@@ -46,9 +117,11 @@ def sample(cov, domain, seed=0, stream=0, warnings=None):
         lo, hi = img.min(), img.max()
         if (lo < 0 or hi > 1) and warnings is not None:
             warnings.append(f"coverage {label}: values from {lo:g} to {hi:g} clamped to [0, 1]")
-        field = maps.sample_over_domain(np.clip(img, 0.0, 1.0), domain)
+        xs, ys = maps.column_centres(domain)
+        field = maps.sample_map(np.clip(img, 0.0, 1.0), cov.extent_x or domain.x, cov.extent_y or domain.y,
+                                xs - shift[0], ys - shift[1], cov.outside)
     elif cov.source == "procedural":
-        field = _procedural(cov, domain, seed, stream)
+        field = _procedural(cov, domain, seed, stream, shift)
     else:
         raise CoverageError(f"unknown coverage source {cov.source!r}")
     return np.clip(field, 0.0, 1.0).astype(np.float32)

@@ -138,12 +138,13 @@ def cell_density(x, y, z, cx, cy, ux, uy, prm, off):
 
 
 @njit(parallel=True, cache=True)
-def evaluate_bricks(origins, params, centres, offsets, boxes, coverage, zoff, upper_wind, x0, y0, z0, h,
+def evaluate_bricks(origins, params, centres, offsets, boxes, shifts, coverage, zoff, upper_wind, x0, y0, z0, h,
                     nx, ny, nz, out_sigma, out_smu):
     """Add the cells' sigma and sigma * mu into bricks (B, 8, 8, 8).
 
-    params (C, P), centres (C, 2), offsets (C, streams, octaves, 3), boxes (C, 6)
-    world bounds (x0, x1, y0, y1, z0, z1) of each cell; coverage and zoff (nx, ny)."""
+    params (C, P), centres (C, 2) in world space, offsets (C, streams, octaves, 3), boxes (C, 6)
+    world bounds (x0, x1, y0, y1, z0, z1) of each cell; shifts (C, 2) how far the wind has carried
+    each cell (its noise moves with it); coverage and zoff (nx, ny)."""
     ux, uy = upper_wind[0], upper_wind[1]
     for b in prange(origins.shape[0]):
         ox, oy, oz = origins[b, 0], origins[b, 1], origins[b, 2]
@@ -154,11 +155,13 @@ def evaluate_bricks(origins, params, centres, offsets, boxes, coverage, zoff, up
             if bx1 < box[0] or bx0 > box[1] or by1 < box[2] or by0 > box[3] or bz1 < box[4] or bz0 > box[5]:
                 continue
             prm = params[c]
+            sx, sy = shifts[c, 0], shifts[c, 1]
+            cx, cy = centres[c, 0] - sx, centres[c, 1] - sy
             for i in range(BRICK):
                 ix = ox + i
                 if ix >= nx:
                     break
-                x = x0 + (ix + 0.5) * h
+                x = x0 + (ix + 0.5) * h - sx
                 for j in range(BRICK):
                     iy = oy + j
                     if iy >= ny:
@@ -166,14 +169,14 @@ def evaluate_bricks(origins, params, centres, offsets, boxes, coverage, zoff, up
                     cov = coverage[ix, iy]
                     if cov <= 0.0:
                         continue
-                    y = y0 + (iy + 0.5) * h
+                    y = y0 + (iy + 0.5) * h - sy
                     lift = prm[TERRAIN_FOLLOW] * zoff[ix, iy]
                     for k in range(BRICK):
                         iz = oz + k
                         if iz >= nz:
                             break
                         z = z0 + (iz + 0.5) * h - lift
-                        s, mu = cell_density(x, y, z, centres[c, 0], centres[c, 1], ux, uy, prm, offsets[c])
+                        s, mu = cell_density(x, y, z, cx, cy, ux, uy, prm, offsets[c])
                         if s > 0.0:
                             out_sigma[b, i, j, k] += cov * s
                             out_smu[b, i, j, k] += cov * s * mu

@@ -117,13 +117,15 @@ def density(x, y, z, h, prm, off):
 
 
 @njit(parallel=True, cache=True)
-def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0, h, nx, ny, nz,
+def evaluate_bricks(origins, masks, params, offsets, coverage, shifts, zoff, x0, y0, z0, h, nx, ny, nz,
                     out_sigma, out_smu, skip_columns=True):
     """Add sigma and sigma * mu of the layer genres into bricks of 8^3 voxels (B, 8, 8, 8).
 
     origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which
     genres to evaluate in each brick; params (G, P); offsets (G, streams,
-    octaves, 3); coverage (G, nx, ny); zoff (nx, ny) filtered terrain elevation.  Voxel (i, j, k) has its centre
+    octaves, 3); coverage (G, nx, ny); shifts (G, 2) how far the wind has
+    carried each genre's noise (its clouds move, the terrain does not);
+    zoff (nx, ny) filtered terrain elevation.  Voxel (i, j, k) has its centre
     at (x0 + (i + 0.5) h, ...).  Voxels outside the domain stay 0.  With
     ``skip_columns`` off, every voxel is evaluated (the dense reference)."""
     n_genres = params.shape[0]
@@ -142,7 +144,7 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0,
                 ix = ox + i
                 if ix >= nx:
                     break
-                x = x0 + (ix + 0.5) * h
+                x = x0 + (ix + 0.5) * h - shifts[g, 0]
                 for j in range(BRICK):
                     iy = oy + j
                     if iy >= ny:
@@ -150,7 +152,7 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, zoff, x0, y0, z0,
                     c = coverage[g, ix, iy]
                     if skip_columns and c <= 0.0:
                         continue
-                    y = y0 + (iy + 0.5) * h
+                    y = y0 + (iy + 0.5) * h - shifts[g, 1]
                     base, thickness = column_bounds(x, y, zoff[ix, iy], prm, off)
                     if skip_columns and (base > z_hi or base + thickness < z_lo):
                         continue

@@ -44,22 +44,47 @@ def column_centres(domain):
 
 def sample_over_domain(image, domain):
     """Bilinear samples of a 2-D array laid over the domain, at voxel column centres: shape (nx, ny)."""
+    xs, ys = column_centres(domain)
+    return sample_map(image, domain.x, domain.y, xs, ys)
+
+
+def sample_map(image, extent_x, extent_y, xs, ys, outside="zero"):
+    """Bilinear samples of a 2-D array laid over ``extent_x`` x ``extent_y`` (metres) at the grid xs x ys.
+
+    Inside the extent, samples within half a pixel of the edge take the edge pixels; beyond it they are 0
+    (``outside="zero"``) or the map repeats (``"wrap"``).  Returns shape (len(xs), len(ys))."""
     image = np.asarray(image, np.float64)
     rows, cols = image.shape
-    xs, ys = column_centres(domain)
-    u = (xs - domain.x[0]) / (domain.x[1] - domain.x[0]) * cols - 0.5
-    v = (domain.y[1] - ys) / (domain.y[1] - domain.y[0]) * rows - 0.5
-    u = np.clip(u, 0.0, cols - 1.0)
-    v = np.clip(v, 0.0, rows - 1.0)
-    c0 = np.minimum(np.floor(u).astype(np.int64), cols - 2 if cols > 1 else 0)
-    r0 = np.minimum(np.floor(v).astype(np.int64), rows - 2 if rows > 1 else 0)
-    c1 = np.minimum(c0 + 1, cols - 1)
-    r1 = np.minimum(r0 + 1, rows - 1)
-    fu = (u - c0)[:, None]
-    fv = (v - r0)[None, :]
+    xs, ys = np.asarray(xs, np.float64), np.asarray(ys, np.float64)
+    u = (xs - extent_x[0]) / (extent_x[1] - extent_x[0]) * cols - 0.5
+    v = (extent_y[1] - ys) / (extent_y[1] - extent_y[0]) * rows - 0.5
+    if outside == "wrap":
+        c0, fu = _wrapped(u, cols)
+        r0, fv = _wrapped(v, rows)
+        c1, r1 = (c0 + 1) % cols, (r0 + 1) % rows
+    else:
+        c0, c1, fu = _clamped(u, cols)
+        r0, r1, fv = _clamped(v, rows)
+    fu, fv = fu[:, None], fv[None, :]
     top = image[r0[None, :], c0[:, None]] * (1 - fu) + image[r0[None, :], c1[:, None]] * fu
     bottom = image[r1[None, :], c0[:, None]] * (1 - fu) + image[r1[None, :], c1[:, None]] * fu
-    return top * (1 - fv) + bottom * fv
+    out = top * (1 - fv) + bottom * fv
+    if outside == "zero":
+        inside_x = (xs >= extent_x[0]) & (xs <= extent_x[1])
+        inside_y = (ys >= extent_y[0]) & (ys <= extent_y[1])
+        out *= inside_x[:, None] & inside_y[None, :]
+    return out
+
+
+def _clamped(u, n):
+    u = np.clip(u, 0.0, n - 1.0)
+    i0 = np.minimum(np.floor(u).astype(np.int64), n - 2 if n > 1 else 0)
+    return i0, np.minimum(i0 + 1, n - 1), u - i0
+
+
+def _wrapped(u, n):
+    i = np.floor(u)
+    return i.astype(np.int64) % n, u - i
 
 
 def gaussian_filter(field, sigma_cells):

@@ -6,6 +6,7 @@ a message that names the field and says what is allowed.  The dataclasses are
 the object model that the bake, the command line and the Blender properties
 share.
 """
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -34,17 +35,37 @@ class Domain:
         return (self.x[0], self.y[0], self.z[0])
 
 
+INTERPOLATIONS = ("linear", "constant", "smooth")
+OUTSIDE = ("zero", "wrap")
+
+
+@dataclass
+class CoverageKey:
+    """One key of a keyed coverage: a map at a frame (an image file, or an in-memory array)."""
+    frame: float
+    image: Path = None
+    array: object = None
+
+
 @dataclass
 class Coverage:
-    """Where a genre is, C_t(x, y) in [0, 1]: a constant, an image over the domain, or procedural noise."""
-    source: str = "constant"        # constant | image | procedural
+    """Where a genre is, C_t(x, y) in [0, 1]: a constant, an image, images keyed over time, or procedural noise.
+
+    Maps (image, array, keys) cover ``extent_x`` x ``extent_y`` in metres (default: the domain); beyond it the
+    coverage is 0 (``outside = "zero"``) or the map repeats (``"wrap"``).  The wind moves maps and noise."""
+    source: str = "constant"        # constant | image | array | keys | procedural
     value: float = 1.0              # constant
-    image: Path = None              # image: PNG, EXR, TIFF or .npy; row 0 is the domain's +y edge
+    image: Path = None              # image: PNG, EXR, TIFF or .npy; row 0 is the map's +y edge
     channel: int = 0
     scale_m: float = 10000.0        # procedural: wavelength
     amount: float = 0.5             # procedural: fraction of the domain covered
     softness: float = 0.1           # procedural: width of the transition
     array: object = None            # array: an in-memory 2-D map, rows top (+y) to bottom (Blender images)
+    keys: list = field(default_factory=list)    # keys: CoverageKey in increasing frame order
+    interpolation: str = "linear"   # keys: linear | constant (hold the last key) | smooth (smoothstep)
+    extent_x: tuple = None          # metres covered by the map; None: the domain's
+    extent_y: tuple = None
+    outside: str = "zero"
 
 
 @dataclass
@@ -56,6 +77,7 @@ class GenreLayer:
     density: float = 1.0            # multiplier on sigma
     key: str = ""                   # its name in the sky file: the genre, or genre_species
     cells: list = field(default_factory=list)   # cumulonimbus: (x, y) of each cell; empty: from coverage
+    wind: tuple = None              # m/s; None: the sky's wind (set it per genre for winds by altitude band)
 
     @property
     def kind(self):
@@ -77,6 +99,25 @@ class Sun:
 class Wind:
     velocity: tuple = (0.0, 0.0)          # m/s at cloud level
     upper_velocity: tuple = (0.0, 0.0)    # m/s near the tropopause (pushes anvils)
+
+
+@dataclass
+class Animation:
+    """The timeline: frames, and the hour of the day at each (a time-lapse: many minutes per frame)."""
+    frame_start: int = 1
+    frame_end: int = 1
+    start_hour: float = 12.0        # hour of the day at frame_start
+    hours_per_frame: float = 1.0
+
+    def elapsed_s(self, frame):
+        """Seconds from frame_start to ``frame`` (negative before it)."""
+        return (frame - self.frame_start) * self.hours_per_frame * 3600.0
+
+    def hour(self, frame):
+        return self.start_hour + (frame - self.frame_start) * self.hours_per_frame
+
+    def frame_at_hour(self, hour):
+        return self.frame_start + (hour - self.start_hour) / self.hours_per_frame
 
 
 @dataclass
@@ -124,7 +165,8 @@ class VolumeRef:
 class Sky:
     name: str = "sky"
     seed: int = 0
-    time_s: float = 0.0
+    animation: Animation = field(default_factory=Animation)
+    frame: float = None             # the frame being baked or rendered; None: animation.frame_start
     domain: Domain = field(default_factory=Domain)
     genres: list = field(default_factory=list)
     sun: Sun = field(default_factory=Sun)
@@ -135,6 +177,29 @@ class Sky:
     render: RenderSpec = field(default_factory=RenderSpec)
     volumes: list = field(default_factory=list)     # VolumeRef: existing .vdb files rendered with the sky
     source: Path = None             # the file it came from, if any
+
+    @property
+    def current_frame(self):
+        return self.animation.frame_start if self.frame is None else self.frame
+
+    @property
+    def time_s(self):
+        """Time of day at the current frame, in seconds after midnight."""
+        return self.animation.hour(self.current_frame) * 3600.0
+
+    def at_frame(self, frame):
+        """The same sky at another frame (a shallow copy: genres and maps are shared)."""
+        return dataclasses.replace(self, frame=frame)
+
+    def wind_of(self, layer):
+        """The horizontal wind (m/s) that carries a genre's coverage and clouds."""
+        return self.wind.velocity if layer.wind is None else layer.wind
+
+    def shift_of(self, layer):
+        """How far (m) the wind has carried a genre since frame_start: wind * elapsed time."""
+        elapsed = self.animation.elapsed_s(self.current_frame)
+        u, v = self.wind_of(layer)
+        return (u * elapsed, v * elapsed)
 
     def layer(self, key):
         """The genre entry named ``key`` (a genre, or genre_species as in the sky file)."""
@@ -257,8 +322,8 @@ def from_dict(data, base_dir=Path(".")):
     sky = Sky(
         name=root.string("name", "sky"),
         seed=root.number("seed", 0, 0, 2**31 - 1, integer=True),
-        time_s=root.number("time_s", 0.0),
     )
+    sky.animation = _animation(root.sub("animation"))
     sky.domain = _domain(root.sub("domain"))
     sky.sun = _sun(root.sub("sun"))
     sky.wind = _wind(root.sub("wind"))
@@ -277,7 +342,7 @@ def from_dict(data, base_dir=Path(".")):
         v.done()
     genres_table = root.sub("genres")
     for key in genres_table.table:
-        sky.genres.append(_genre(genres_table.sub(key), key))
+        sky.genres.append(_genre(genres_table.sub(key), key, sky.animation))
     genres_table.done()
     root.done()
     return sky
@@ -331,6 +396,15 @@ def _domain(t):
     return d
 
 
+def _animation(t):
+    a = Animation(frame_start=t.number("frame_start", 1, -1048574, 1048574, integer=True),
+                  start_hour=t.number("start_hour", 12.0, -1e6, 1e6),
+                  hours_per_frame=t.number("hours_per_frame", 1.0, 0.0, 1e4, open_lo=True))
+    a.frame_end = t.number("frame_end", a.frame_start, a.frame_start, 1048574, integer=True)
+    t.done()
+    return a
+
+
 def _sun(t):
     s = Sun(
         elevation_deg=t.number("elevation_deg", 35.0, -90.0, 90.0),
@@ -371,7 +445,7 @@ def _split_key(key, where):
     raise SkyFileError(f"{where}: unknown genre (allowed: {', '.join(names)})")
 
 
-def _genre(t, key):
+def _genre(t, key, animation):
     genre, species = _split_key(key, t.where)
     modelled = genre_table.modelled_genres()
     species_names = tuple(modelled[genre].species)
@@ -385,8 +459,10 @@ def _genre(t, key):
                 params[spec.name] = spec.check(t.table[spec.name], f"{t.where}.{spec.name}")
             except ValueError as exc:
                 raise SkyFileError(str(exc)) from None
-    layer = GenreLayer(genre=genre, species=species, coverage=_coverage(t), params=params,
+    layer = GenreLayer(genre=genre, species=species, coverage=_coverage(t, animation), params=params,
                        density=t.number("density", 1.0, 0.0, 1000.0), key=key)
+    if t.has("wind"):
+        layer.wind = t.pair("wind", None, -200.0, 200.0)
     if layer.kind == "cumulonimbus":
         from . import cumulonimbus
         try:
@@ -405,20 +481,54 @@ def _genre(t, key):
     return layer
 
 
-def _coverage(t):
+def _coverage(t, animation):
     if isinstance(t.table.get("coverage"), (int, float)) and not isinstance(t.table.get("coverage"), bool):
         return Coverage(source="constant", value=t.number("coverage", 1.0, 0.0, 1.0))
     c = t.sub("coverage")
-    source = c.string("source", "constant", ("constant", "image", "procedural"))
+    source = c.string("source", "constant", ("constant", "image", "keys", "procedural"))
     cov = Coverage(source=source)
     if source == "constant":
         cov.value = c.number("value", 1.0, 0.0, 1.0)
-    elif source == "image":
-        cov.image = c.file("image")
-        cov.channel = c.number("channel", 0, 0, 3, integer=True)
-    else:
+    elif source == "procedural":
         cov.scale_m = c.number("scale_m", 10000.0, 1.0)
         cov.amount = c.number("amount", 0.5, 0.0, 1.0)
         cov.softness = c.number("softness", 0.1, 0.0, 1.0)
+    else:
+        cov.channel = c.number("channel", 0, 0, 3, integer=True)
+        if c.has("extent_x") != c.has("extent_y"):
+            raise SkyFileError(f"{c.where}: give both extent_x and extent_y, or neither (the domain's extent)")
+        if c.has("extent_x"):
+            cov.extent_x = c.pair("extent_x", [-5000.0, 5000.0], -1e8, 1e8, increasing=True)
+            cov.extent_y = c.pair("extent_y", [-5000.0, 5000.0], -1e8, 1e8, increasing=True)
+        cov.outside = c.string("outside", "zero", OUTSIDE)
+        if source == "image":
+            cov.image = c.file("image")
+        else:
+            cov.interpolation = c.string("interpolation", "linear", INTERPOLATIONS)
+            cov.keys = _coverage_keys(c, animation)
     c.done()
     return cov
+
+
+def _coverage_keys(c, animation):
+    """keys = [{frame = 1, image = "a.png"}, {hour = 18.0, image = "b.png"}, ...], in increasing time."""
+    entries = c._get("keys", None)
+    if not isinstance(entries, list) or not entries:
+        raise SkyFileError(f"{c._name('keys')}: must be a non-empty array of {{frame = N, image = \"...\"}}")
+    keys = []
+    for n, entry in enumerate(entries):
+        k = _Table(entry, f"{c._name('keys')}[{n}]", c.base_dir)
+        if k.has("frame") == k.has("hour"):
+            raise SkyFileError(f"{k.where}: give either frame or hour")
+        frame = (k.number("frame", 0.0) if k.has("frame")
+                 else animation.frame_at_hour(k.number("hour", 0.0)))
+        keys.append(CoverageKey(frame=frame, image=k.file("image")))
+        k.done()
+    check_key_order(keys, c._name("keys"))
+    return keys
+
+
+def check_key_order(keys, where):
+    for a, b in zip(keys, keys[1:]):
+        if not b.frame > a.frame:
+            raise SkyFileError(f"{where}: frames must increase from key to key, got {a.frame:g} then {b.frame:g}")

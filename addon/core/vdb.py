@@ -19,6 +19,7 @@ def metadata(result):
         "model_version": bake_mod.MODEL_VERSION,
         "seed": int(sky.seed),
         "time_s": float(sky.time_s),
+        "frame": float(sky.current_frame),
         "genres": ",".join(result.genres),
         "params_hash": result.params_hash,
         "voxel_size_m": float(sky.domain.voxel_size),

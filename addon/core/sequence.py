@@ -1,0 +1,67 @@
+"""Frame ranges: parsing ``A-B``, numbering output paths, and baking a range into a VDB sequence.
+
+Output paths number frames as Blender does: a run of ``#`` is replaced by
+the frame number padded to that many digits (``sky_####.vdb`` -> ``sky_0007.vdb``),
+which is the name pattern Blender's Volume objects play as a sequence.
+"""
+import re
+import time
+from pathlib import Path
+
+from . import bake as bake_mod
+from . import vdb
+
+_HASHES = re.compile(r"#+")
+
+
+def parse_frames(text):
+    """``"A-B"`` (inclusive) or ``"A"`` as a range of frames; raises ValueError with the reason."""
+    m = re.fullmatch(r"\s*(-?\d+)\s*(?:(?:-|\.\.)\s*(-?\d+)\s*)?", str(text))
+    if not m:
+        raise ValueError(f"frames must look like A-B or A (whole numbers), got {text!r}")
+    first = int(m.group(1))
+    last = int(m.group(2)) if m.group(2) is not None else first
+    if last < first:
+        raise ValueError(f"frames {text!r}: the last frame must not be before the first")
+    return range(first, last + 1)
+
+
+def frame_path(pattern, frame, frame_count=2):
+    """The path of one frame; a pattern without ``#`` is only allowed for a single frame."""
+    pattern = str(pattern)
+    runs = _HASHES.findall(Path(pattern).name)
+    if not runs:
+        if frame_count > 1:
+            raise ValueError(f"output {pattern!r} has no #### for the frame number; use e.g. sky_####.vdb")
+        return Path(pattern)
+    if len(runs) > 1:
+        raise ValueError(f"output {pattern!r}: use one run of # for the frame number")
+    parent, name = Path(pattern).parent, Path(pattern).name
+    width = len(runs[0])
+    number = f"{frame:0{width}d}" if frame >= 0 else f"-{-frame:0{width}d}"
+    return parent / _HASHES.sub(number, name)
+
+
+def bake_frames(sky, frames, pattern, progress=None, should_cancel=None, on_frame=None):
+    """Bake each frame and write it; genres whose inputs did not change are reused from the frame before.
+
+    ``progress(fraction, message)`` covers the whole range; ``on_frame(frame, path, result)`` after each
+    write.  Returns a list of per-frame records (frame, path, seconds, parts evaluated and reused)."""
+    frames = list(frames)
+    paths = [frame_path(pattern, f, len(frames)) for f in frames]
+    cache = bake_mod.BakeCache()
+    records = []
+    for n, (frame, path) in enumerate(zip(frames, paths)):
+        def frame_progress(fraction, message, n=n, frame=frame):
+            if progress is not None:
+                progress((n + fraction) / len(frames), f"frame {frame}: {message}")
+        t0 = time.perf_counter()
+        result = bake_mod.bake(sky.at_frame(frame), progress=frame_progress, should_cancel=should_cancel,
+                               cache=cache)
+        vdb.write(result, path)
+        records.append({"frame": frame, "path": str(path), "seconds": time.perf_counter() - t0,
+                        "evaluated": result.stats["parts_evaluated"], "reused": result.stats["parts_reused"],
+                        "voxels_active": result.stats["voxels_active"]})
+        if on_frame is not None:
+            on_frame(frame, path, result)
+    return records
