@@ -58,7 +58,7 @@ def test_bad_settings_are_reported_not_raised(blender, empty_scene, tmp_path):
     s = _setup(empty_scene, tmp_path)
     blender.ops.multigenre.add_genre(genre="cumulus")
     s.genres[0].coverage_source = "IMAGE"          # but no image set
-    with pytest.raises(RuntimeError, match="no image is set"):
+    with pytest.raises(RuntimeError, match="has no image"):
         blender.ops.multigenre.bake()
     assert not (tmp_path / "sky.vdb").exists()
 

@@ -2,12 +2,18 @@
 import threading
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import EnumProperty, StringProperty
 
 from ..core import bake as bake_mod
+from ..core import sequence
 from ..core import sky as sky_mod
-from ..core import vdb
 from . import sky_bridge, volume
+
+
+def _load_coverage_image(path):
+    img = bpy.data.images.load(str(path), check_existing=True)
+    img.colorspace_settings.is_data = True
+    return img
 
 
 class MULTIGENRE_OT_load_sky(bpy.types.Operator):
@@ -25,8 +31,9 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
         except sky_mod.SkyFileError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        sky_bridge.from_sky(sky, context.scene.multigenre_sky,
-                            lambda path: bpy.data.images.load(str(path), check_existing=True))
+        sky_bridge.from_sky(sky, context.scene.multigenre_sky, _load_coverage_image)
+        if sky.animation.frame_end > sky.animation.frame_start:
+            context.scene.frame_start, context.scene.frame_end = sky.animation.frame_start, sky.animation.frame_end
         return {"FINISHED"}
 
     def invoke(self, context, event):
@@ -70,48 +77,85 @@ class MULTIGENRE_OT_remove_genre(bpy.types.Operator):
 
 
 class MULTIGENRE_OT_bake(bpy.types.Operator):
-    """Bake the scene's sky to an OpenVDB file and show it in a Volume object (Esc cancels)"""
+    """Bake the scene's sky to OpenVDB (one file, or a numbered sequence over the frame range) and show it
+    in a Volume object (Esc cancels)"""
     bl_idname = "multigenre.bake"
     bl_label = "Bake Sky"
     bl_options = {"REGISTER", "UNDO"}
 
+    frames: EnumProperty(name="Frames", items=[
+        ("CURRENT", "Current Frame", "Bake the current frame to the output file"),
+        ("RANGE", "Frame Range", "Bake the scene's frame range to a VDB sequence (output_####.vdb); genres "
+                                 "whose coverage did not change between frames are not re-evaluated")])
+
     def _prepare(self, context):
-        settings = context.scene.multigenre_sky
+        """The (frame, sky) pairs to bake and the output pattern, read on the main thread."""
+        scene = context.scene
+        settings = scene.multigenre_sky
+        pattern = volume.output_path(settings)
         try:
-            sky = sky_bridge.to_sky(settings, name=context.scene.name, scene=context.scene)
+            if self.frames == "CURRENT":
+                return [(scene.frame_current, sky_bridge.to_sky(settings, name=scene.name, scene=scene))], pattern
+            return self._range_skies(scene, settings), volume.sequence_pattern(pattern)
         except (sky_mod.SkyFileError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return None
-        return sky, volume.output_path(settings)
 
-    def _finish(self, context, path, result):
+    @staticmethod
+    def _range_skies(scene, settings):
+        current = scene.frame_current
+        images, terrain, skies = {}, None, []
         try:
-            volume.update(context.scene, context.scene.multigenre_sky, path)
+            for frame in range(scene.frame_start, scene.frame_end + 1):
+                scene.frame_set(frame)          # keyed properties (wind, densities, ...) take their values
+                sky = sky_bridge.to_sky(settings, name=scene.name, scene=scene, frame=frame, images=images,
+                                        terrain=terrain)
+                terrain = sky.terrain.array
+                skies.append((frame, sky))
+        finally:
+            scene.frame_set(current)
+        return skies
+
+    def _finish(self, context, skies, pattern, records, results):
+        paths = [r["path"] for r in records]
+        try:
+            if self.frames == "CURRENT":
+                volume.update(context.scene, context.scene.multigenre_sky, paths[0])
+            else:
+                volume.update(context.scene, context.scene.multigenre_sky, paths[0],
+                              sequence=(skies[0][0], len(skies)))
         except RuntimeError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        for w in result.warnings:
+        for w in sorted({w for r in results for w in r.warnings}):
             self.report({"WARNING"}, w)
-        s = result.stats
-        self.report({"INFO"}, f"Baked {s['voxels_active']} voxels in {s['seconds']:.1f} s to {path}")
+        seconds = sum(r["seconds"] for r in records)
+        reused = sum(len(r["reused"]) for r in records)
+        what = paths[0] if len(paths) == 1 else f"{len(paths)} frames ({reused} genre bakes reused) at {pattern}"
+        self.report({"INFO"}, f"Baked {what} in {seconds:.1f} s")
         return {"FINISHED"}
+
+    def _bake(self, skies, pattern, progress, should_cancel=None):
+        results = []
+        records = sequence.bake_skies(skies, pattern, progress=progress, should_cancel=should_cancel,
+                                      on_frame=lambda frame, path, result: results.append(result))
+        return records, results
 
     def execute(self, context):
         prepared = self._prepare(context)
         if prepared is None:
             return {"CANCELLED"}
-        sky, path = prepared
+        skies, pattern = prepared
         wm = context.window_manager
         wm.progress_begin(0, 100)
         try:
-            result = bake_mod.bake(sky, progress=lambda f, m: wm.progress_update(int(100 * f)))
-            vdb.write(result, path)
+            records, results = self._bake(skies, pattern, lambda f, m: wm.progress_update(int(100 * f)))
         except (bake_mod.BakeRefused, ValueError, OSError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        return self._finish(context, path, result)
+        return self._finish(context, skies, pattern, records, results)
 
     # Interactive: bake on a worker thread (no bpy there), poll it from a timer, Esc cancels.
     def invoke(self, context, event):
@@ -120,16 +164,15 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         prepared = self._prepare(context)
         if prepared is None:
             return {"CANCELLED"}
-        sky, self._path = prepared
+        self._skies, self._pattern = prepared
         self._cancel = threading.Event()
         self._state = {"fraction": 0.0, "result": None, "error": None}
 
         def work():
             try:
-                result = bake_mod.bake(sky, progress=lambda f, m: self._state.update(fraction=f),
-                                       should_cancel=self._cancel.is_set)
-                vdb.write(result, self._path)
-                self._state["result"] = result
+                self._state["result"] = self._bake(self._skies, self._pattern,
+                                                   lambda f, m: self._state.update(fraction=f),
+                                                   should_cancel=self._cancel.is_set)
             except BaseException as exc:  # reported on the main thread
                 self._state["error"] = exc
 
@@ -161,7 +204,7 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         if error is not None:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
-        return self._finish(context, self._path, self._state["result"])
+        return self._finish(context, self._skies, self._pattern, *self._state["result"])
 
 
 classes = (MULTIGENRE_OT_load_sky, MULTIGENRE_OT_add_genre, MULTIGENRE_OT_remove_genre, MULTIGENRE_OT_bake)

@@ -10,6 +10,14 @@ class MULTIGENRE_UL_genres(bpy.types.UIList):
         row.label(text=f"{item.genre.capitalize()}{species}")
 
 
+class MULTIGENRE_UL_coverage_keys(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname):
+        row = layout.row(align=True)
+        row.prop(item, "frame", text="", emboss=False)
+        row.label(text=item.image.name if item.image else "(no image)",
+                  icon="IMAGE_DATA" if item.image else "ERROR")
+
+
 class MULTIGENRE_PT_sky(bpy.types.Panel):
     bl_idname = "MULTIGENRE_PT_sky"
     bl_label = "Multigenre Sky"
@@ -31,6 +39,9 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
         col.prop(s, "wind")
         col.prop(s, "upper_wind")
         col = layout.column(align=True)
+        col.prop(s, "start_hour")
+        col.prop(s, "hours_per_frame")
+        col = layout.column(align=True)
         col.prop(s, "terrain_object")
         col.prop(s, "terrain_filter_radius")
         row = layout.row()
@@ -42,7 +53,9 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
             self._draw_genre(layout, s.genres[s.active_genre])
         layout.prop(s, "output_path")
         layout.prop(s, "memory_budget_gb")
-        layout.operator("multigenre.bake", icon="RENDER_STILL")
+        row = layout.row(align=True)
+        row.operator("multigenre.bake", icon="RENDER_STILL").frames = "CURRENT"
+        row.operator("multigenre.bake", text="Bake Frame Range", icon="RENDER_ANIMATION").frames = "RANGE"
 
     @staticmethod
     def _draw_genre(layout, g):
@@ -51,15 +64,40 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
         box.prop(g, "coverage_source")
         if g.coverage_source == "CONSTANT":
             box.prop(g, "coverage_value")
-        elif g.coverage_source == "IMAGE":
-            box.template_ID(g, "coverage_image", open="image.open")
+        elif g.coverage_source in ("IMAGE", "KEYS"):
+            if g.coverage_source == "IMAGE":
+                box.template_ID(g, "coverage_image", new="multigenre.new_coverage_image",
+                                open="multigenre.load_coverage_image")
+            else:
+                row = box.row()
+                row.template_list("MULTIGENRE_UL_coverage_keys", "", g, "coverage_keys", g, "active_key", rows=3)
+                ops = row.column(align=True)
+                ops.operator("multigenre.coverage_key_add", text="", icon="ADD")
+                ops.operator("multigenre.coverage_key_remove", text="", icon="REMOVE")
+                ops.operator("multigenre.coverage_key_move", text="", icon="TRIA_UP").direction = "UP"
+                ops.operator("multigenre.coverage_key_move", text="", icon="TRIA_DOWN").direction = "DOWN"
+                if 0 <= g.active_key < len(g.coverage_keys):
+                    box.template_ID(g.coverage_keys[g.active_key], "image", new="multigenre.new_coverage_image",
+                                    open="multigenre.load_coverage_image")
+                box.prop(g, "interpolation")
+            row = box.row(align=True)
+            row.operator("multigenre.paint_coverage", icon="BRUSH_DATA")
+            row.operator("multigenre.pack_coverage", text="", icon="PACKAGE")
+            box.prop(g, "use_map_extent")
+            if g.use_map_extent:
+                box.prop(g, "map_extent_x")
+                box.prop(g, "map_extent_y")
+            box.prop(g, "map_outside")
         else:
             box.prop(g, "coverage_amount")
             box.prop(g, "coverage_scale")
         box.prop(g, "density")
+        box.prop(g, "use_own_wind")
+        if g.use_own_wind:
+            box.prop(g, "wind")
         col = box.column(align=True)
         for name in g.parameter_names():
             col.prop(g, name)
 
 
-classes = (MULTIGENRE_UL_genres, MULTIGENRE_PT_sky)
+classes = (MULTIGENRE_UL_genres, MULTIGENRE_UL_coverage_keys, MULTIGENRE_PT_sky)

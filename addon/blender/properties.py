@@ -41,6 +41,12 @@ class MULTIGENRE_PG_cell(bpy.types.PropertyGroup):
     location: FloatVectorProperty(name="Location (m)", size=2, description="x and y of a cumulonimbus cell's axis")
 
 
+class MULTIGENRE_PG_coverage_key(bpy.types.PropertyGroup):
+    frame: IntProperty(name="Frame", description="Frame at which this map is the genre's coverage")
+    image: PointerProperty(name="Image", type=bpy.types.Image,
+                           description="Coverage map (first channel, 0 to 1), laid over the map extent")
+
+
 class MULTIGENRE_PG_genre(bpy.types.PropertyGroup):
     __annotations__ = {
         "genre": EnumProperty(name="Genre", items=_genre_items),
@@ -49,9 +55,27 @@ class MULTIGENRE_PG_genre(bpy.types.PropertyGroup):
         "coverage_source": EnumProperty(name="Coverage", items=[
             ("CONSTANT", "Constant", "The same coverage everywhere"),
             ("IMAGE", "Image", "A coverage map laid over the domain (top edge = +y)"),
+            ("KEYS", "Keyed Images", "Coverage maps keyed at frames, interpolated between keys"),
             ("PROCEDURAL", "Procedural", "Noise thresholded to cover a fraction of the domain")]),
         "coverage_value": FloatProperty(name="Value", min=0.0, max=1.0, default=1.0, subtype="FACTOR"),
         "coverage_image": PointerProperty(name="Image", type=bpy.types.Image),
+        "coverage_keys": CollectionProperty(type=MULTIGENRE_PG_coverage_key),
+        "active_key": IntProperty(name="Active Key", default=0),
+        "interpolation": EnumProperty(name="Interpolation", items=[
+            ("LINEAR", "Linear", "Blend the two maps around the frame in proportion to time"),
+            ("SMOOTH", "Smooth", "Blend with a smoothstep: eases out of one key and into the next"),
+            ("CONSTANT", "Constant", "Hold each key's map until the next key")]),
+        "use_map_extent": BoolProperty(name="Map Extent", default=False,
+                                       description="The maps cover their own extent, not the domain's (a map "
+                                                   "larger than the domain can carry a front across it)"),
+        "map_extent_x": FloatVectorProperty(name="Map X (m)", size=2, default=(-5000.0, 5000.0)),
+        "map_extent_y": FloatVectorProperty(name="Map Y (m)", size=2, default=(-5000.0, 5000.0)),
+        "map_outside": EnumProperty(name="Outside", items=[
+            ("ZERO", "Clear", "No coverage beyond the map"), ("WRAP", "Repeat", "The map repeats")]),
+        "use_own_wind": BoolProperty(name="Own Wind", default=False,
+                                     description="This genre's altitude band has its own wind"),
+        "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0),
+                                    description="Wind carrying this genre's coverage and clouds"),
         "coverage_amount": FloatProperty(name="Amount", min=0.0, max=1.0, default=0.5, subtype="FACTOR"),
         "coverage_scale": FloatProperty(name="Scale (m)", min=1.0, default=10000.0),
         "density": FloatProperty(name="Density", description="Multiplier on sigma", min=0.0, max=1000.0,
@@ -83,7 +107,12 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
         "voxel_size": FloatProperty(name="Voxel Size (m)", min=0.5, max=10000.0, default=50.0),
         "sun_elevation": FloatProperty(name="Sun Elevation", min=-90.0, max=90.0, default=35.0),
         "sun_azimuth": FloatProperty(name="Sun Azimuth", min=-360.0, max=360.0, default=135.0),
-        "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0)),
+        "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0),
+                                    description="Wind carrying the coverage maps and the clouds (keyable)"),
+        "start_hour": FloatProperty(name="Start Hour", min=-1e6, max=1e6, default=12.0,
+                                    description="Hour of the day at the scene's first frame"),
+        "hours_per_frame": FloatProperty(name="Hours per Frame", min=1e-6, max=1e4, default=1.0,
+                                         description="Time-lapse rate: how much weather time a frame spans"),
         "upper_wind": FloatVectorProperty(name="Upper Wind (m/s)", size=2, default=(0.0, 0.0),
                                           description="Wind near the tropopause, which pushes anvils"),
         "terrain_object": PointerProperty(name="Terrain", type=bpy.types.Object,
@@ -100,7 +129,7 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
     }
 
 
-classes = (MULTIGENRE_PG_cell, MULTIGENRE_PG_genre, MULTIGENRE_PG_sky)
+classes = (MULTIGENRE_PG_cell, MULTIGENRE_PG_coverage_key, MULTIGENRE_PG_genre, MULTIGENRE_PG_sky)
 
 
 def register():

@@ -43,10 +43,18 @@ def terrain_heights(obj, domain, metres_per_unit, depsgraph, resolution=256):
     return heights
 
 
-def to_sky(settings, name="sky", scene=None):
-    """A core Sky from ``scene.multigenre_sky``; raises SkyFileError with the property's name on bad values."""
+def to_sky(settings, name="sky", scene=None, frame=None, images=None, terrain=None):
+    """A core Sky from ``scene.multigenre_sky`` at ``frame`` (default: the current frame).
+
+    Raises SkyFileError with the property's name on bad values.  ``images`` (a dict) caches coverage
+    arrays by image name and ``terrain`` a height array, across the frames of a range bake."""
+    scene = scene or bpy.context.scene
+    frame = scene.frame_current if frame is None else frame
+    images = {} if images is None else images
     data = {
         "name": name, "seed": settings.seed,
+        "animation": {"frame_start": scene.frame_start, "frame_end": max(scene.frame_start, scene.frame_end),
+                      "start_hour": settings.start_hour, "hours_per_frame": settings.hours_per_frame},
         "domain": {"x": list(settings.x_range), "y": list(settings.y_range), "z": list(settings.z_range),
                    "voxel_size": settings.voxel_size},
         "sun": {"elevation_deg": settings.sun_elevation, "azimuth_deg": settings.sun_azimuth},
@@ -54,14 +62,19 @@ def to_sky(settings, name="sky", scene=None):
         "bake": {"memory_budget_gb": settings.memory_budget_gb},
         "genres": {},
     }
-    arrays = {}
-    for item in settings.genres:
+    maps = {}
+    wind_paths = {}
+    for n, item in enumerate(settings.genres):
         if not item.enabled:
             continue
         if item.key in data["genres"]:
             raise sky_mod.SkyFileError(f"genre {item.key!r} is listed twice; remove one")
         entry = {name: getattr(item, name) for name in item.parameter_names()}
         entry["density"] = item.density
+        if item.use_own_wind:
+            entry["wind"] = list(item.wind)
+        wind_paths[item.key] = (f"multigenre_sky.genres[{n}].wind" if item.use_own_wind else "multigenre_sky.wind",
+                                item.wind if item.use_own_wind else settings.wind)
         if item.genre == "cumulonimbus" and len(item.cells):
             entry["cells"] = [list(c.location) for c in item.cells]
         if item.coverage_source == "CONSTANT":
@@ -70,22 +83,78 @@ def to_sky(settings, name="sky", scene=None):
             entry["coverage"] = {"source": "procedural", "amount": item.coverage_amount,
                                  "scale_m": item.coverage_scale}
         else:
-            if item.coverage_image is None:
-                raise sky_mod.SkyFileError(f"genre {item.genre!r}: coverage is 'Image' but no image is set")
-            arrays[item.key] = image_coverage(item.coverage_image)
+            maps[item.key] = _coverage_maps(item, images)
             entry["coverage"] = 1.0
         data["genres"][item.key] = entry
     sky = sky_mod.from_dict(data)
+    sky.frame = frame
+    for key, (path, value) in wind_paths.items():
+        sky.layer(key).shift = _wind_shift(scene, path, tuple(value), sky.animation, frame)
     if settings.terrain_object is not None:
-        scene = scene or bpy.context.scene
         sky.terrain.source = "array"
         sky.terrain.filter_radius_m = settings.terrain_filter_radius
-        sky.terrain.array = terrain_heights(settings.terrain_object, sky.domain, scene.unit_settings.scale_length,
-                                            bpy.context.evaluated_depsgraph_get())
-    for genre, array in arrays.items():
-        cov = sky.layer(genre).coverage
-        cov.source, cov.array = "array", array
+        sky.terrain.array = terrain if terrain is not None else terrain_heights(
+            settings.terrain_object, sky.domain, scene.unit_settings.scale_length,
+            bpy.context.evaluated_depsgraph_get())
+    for key, cov in maps.items():
+        sky.layer(key).coverage = cov
     return sky
+
+
+def _coverage_maps(item, images):
+    """The Coverage of an Image or Keyed Images genre, with its map extent."""
+    def array(image, what):
+        if image is None:
+            raise sky_mod.SkyFileError(f"genre {item.key!r}: {what} has no image; set one or remove it")
+        if image.name not in images:
+            images[image.name] = image_coverage(image)
+        return images[image.name]
+
+    cov = sky_mod.Coverage(source="array", outside=item.map_outside.lower())
+    if item.use_map_extent:
+        cov.extent_x, cov.extent_y = tuple(item.map_extent_x), tuple(item.map_extent_y)
+        for axis, (lo, hi) in (("x", cov.extent_x), ("y", cov.extent_y)):
+            if not lo < hi:
+                raise sky_mod.SkyFileError(f"genre {item.key!r}: map extent {axis} must increase, got {lo:g}, {hi:g}")
+    if item.coverage_source == "IMAGE":
+        cov.array = array(item.coverage_image, "coverage 'Image'")
+        return cov
+    if not len(item.coverage_keys):
+        raise sky_mod.SkyFileError(f"genre {item.key!r}: coverage is 'Keyed Images' but it has no keys; add one")
+    cov.source, cov.interpolation = "keys", item.interpolation.lower()
+    cov.keys = [sky_mod.CoverageKey(frame=k.frame, array=array(k.image, f"the key at frame {k.frame}"))
+                for k in item.coverage_keys]
+    sky_mod.check_key_order(cov.keys, f"genre {item.key!r}: coverage keys")
+    sizes = {k.image.name: tuple(k.image.size) for k in item.coverage_keys}
+    if len(set(sizes.values())) > 1:
+        listed = ", ".join(f"{n} {w}x{h}" for n, (w, h) in sizes.items())
+        raise sky_mod.SkyFileError(f"genre {item.key!r}: the key images must have one size, got {listed}")
+    return cov
+
+
+def _fcurve(scene, data_path, index):
+    ad = scene.animation_data
+    if ad is None or ad.action is None:
+        return None
+    from bpy_extras import anim_utils
+    bag = anim_utils.action_get_channelbag_for_slot(ad.action, ad.action_slot)
+    return bag.fcurves.find(data_path, index=index) if bag is not None else None
+
+
+def _wind_shift(scene, data_path, value, animation, frame, substeps=4):
+    """Metres the wind has carried a genre from the first frame to ``frame``: the wind integrated over time
+    (trapezoids, ``substeps`` per frame) when it is keyed, else wind * elapsed time."""
+    out = []
+    for index in range(2):
+        fc = _fcurve(scene, data_path, index)
+        if fc is None:
+            out.append(value[index] * animation.elapsed_s(frame))
+            continue
+        n = max(1, int(round(abs(frame - animation.frame_start) * substeps)))
+        ts = np.linspace(animation.frame_start, frame, n + 1)
+        w = np.array([fc.evaluate(t) for t in ts])
+        out.append(float(np.sum((w[1:] + w[:-1]) / 2 * np.diff(ts))) * animation.hours_per_frame * 3600.0)
+    return tuple(out)
 
 
 def from_sky(sky, settings, load_image):
@@ -97,6 +166,8 @@ def from_sky(sky, settings, load_image):
     settings.sun_elevation, settings.sun_azimuth = sky.sun.elevation_deg, sky.sun.azimuth_deg
     settings.wind = sky.wind.velocity
     settings.upper_wind = sky.wind.upper_velocity
+    settings.start_hour = sky.animation.start_hour
+    settings.hours_per_frame = sky.animation.hours_per_frame
     settings.memory_budget_gb = sky.memory_budget_gb
     settings.genres.clear()
     for layer in sky.genres:
@@ -108,11 +179,22 @@ def from_sky(sky, settings, load_image):
         item.density = layer.density
         for x, y in layer.cells:
             item.cells.add().location = (x, y)
+        if layer.wind is not None:
+            item.use_own_wind, item.wind = True, layer.wind
         cov = layer.coverage
+        if cov.extent_x is not None:
+            item.use_map_extent = True
+            item.map_extent_x, item.map_extent_y = cov.extent_x, cov.extent_y
+        item.map_outside = cov.outside.upper()
         if cov.source == "constant":
             item.coverage_source, item.coverage_value = "CONSTANT", cov.value
         elif cov.source == "procedural":
             item.coverage_source = "PROCEDURAL"
             item.coverage_amount, item.coverage_scale = cov.amount, cov.scale_m
+        elif cov.source == "keys":
+            item.coverage_source, item.interpolation = "KEYS", cov.interpolation.upper()
+            for key in cov.keys:
+                k = item.coverage_keys.add()
+                k.frame, k.image = int(round(key.frame)), load_image(key.image)
         else:
             item.coverage_source, item.coverage_image = "IMAGE", load_image(cov.image)

@@ -26,8 +26,17 @@ def output_path(settings):
     return bpy.path.abspath(path)
 
 
-def update(scene, settings, vdb_path):
-    """Create or update the sky's Volume object to show ``vdb_path``."""
+def sequence_pattern(path):
+    """The numbered file pattern of a frame-range bake: ``sky.vdb`` -> ``sky_####.vdb``."""
+    if "#" in os.path.basename(path):
+        return path
+    stem, ext = os.path.splitext(path)
+    return f"{stem}_####{ext or '.vdb'}"
+
+
+def update(scene, settings, vdb_path, sequence=None):
+    """Create or update the sky's Volume object to show ``vdb_path``; ``sequence`` = (first frame, count)
+    plays the numbered files from that frame (the file numbered N shows at frame N)."""
     obj = settings.volume_object
     if obj is None or obj.type != "VOLUME" or obj.name not in bpy.data.objects:
         volume = bpy.data.volumes.new(OBJECT_NAME)
@@ -37,10 +46,22 @@ def update(scene, settings, vdb_path):
         settings.volume_object = obj
     volume = obj.data
     volume.filepath = blend_path(vdb_path)
-    volume.is_sequence = False
+    volume.is_sequence = sequence is not None
+    if sequence is not None:
+        first, count = sequence
+        volume.frame_start, volume.frame_duration = first, count
+        volume.frame_offset = first - 1         # file number = frame - frame_start + 1 + offset = frame
+        volume.sequence_mode = "CLIP"
     volume.grids.unload()
-    if not volume.grids.load():
+    if sequence is None and not volume.grids.load():
         raise RuntimeError(f"Blender could not load {vdb_path}: {volume.grids.error_message}")
+    if sequence is not None:
+        # The original datablock has no frame of its own; the evaluated one loads the current frame's file.
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        depsgraph.update()
+        grids = obj.evaluated_get(depsgraph).data.grids
+        if first <= scene.frame_current < first + count and not grids.load():
+            raise RuntimeError(f"Blender could not load {grids.frame_filepath}: {grids.error_message}")
     material = cloud_material.build(scene)
     if material.name not in volume.materials:
         volume.materials.clear()

@@ -43,21 +43,25 @@ def frame_path(pattern, frame, frame_count=2):
 
 
 def bake_frames(sky, frames, pattern, progress=None, should_cancel=None, on_frame=None):
-    """Bake each frame and write it; genres whose inputs did not change are reused from the frame before.
+    """Bake each frame of a sky and write it; see :func:`bake_skies`."""
+    return bake_skies([(f, sky.at_frame(f)) for f in frames], pattern, progress, should_cancel, on_frame)
+
+
+def bake_skies(skies, pattern, progress=None, should_cancel=None, on_frame=None):
+    """Bake (frame, sky) pairs in order and write each to its numbered path; genres whose inputs did not
+    change are reused from the frame before.
 
     ``progress(fraction, message)`` covers the whole range; ``on_frame(frame, path, result)`` after each
     write.  Returns a list of per-frame records (frame, path, seconds, parts evaluated and reused)."""
-    frames = list(frames)
-    paths = [frame_path(pattern, f, len(frames)) for f in frames]
+    paths = [frame_path(pattern, f, len(skies)) for f, _ in skies]
     cache = bake_mod.BakeCache()
     records = []
-    for n, (frame, path) in enumerate(zip(frames, paths)):
+    for n, ((frame, sky), path) in enumerate(zip(skies, paths)):
         def frame_progress(fraction, message, n=n, frame=frame):
             if progress is not None:
-                progress((n + fraction) / len(frames), f"frame {frame}: {message}")
+                progress((n + fraction) / len(skies), f"frame {frame}: {message}")
         t0 = time.perf_counter()
-        result = bake_mod.bake(sky.at_frame(frame), progress=frame_progress, should_cancel=should_cancel,
-                               cache=cache)
+        result = bake_mod.bake(sky, progress=frame_progress, should_cancel=should_cancel, cache=cache)
         vdb.write(result, path)
         records.append({"frame": frame, "path": str(path), "seconds": time.perf_counter() - t0,
                         "evaluated": result.stats["parts_evaluated"], "reused": result.stats["parts_reused"],

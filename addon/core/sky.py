@@ -78,6 +78,8 @@ class GenreLayer:
     key: str = ""                   # its name in the sky file: the genre, or genre_species
     cells: list = field(default_factory=list)   # cumulonimbus: (x, y) of each cell; empty: from coverage
     wind: tuple = None              # m/s; None: the sky's wind (set it per genre for winds by altitude band)
+    shift: tuple = None             # m carried by the wind at the current frame, when the wind was not
+                                    # constant (Blender integrates keyed winds); None: wind * elapsed time
 
     @property
     def kind(self):
@@ -197,6 +199,8 @@ class Sky:
 
     def shift_of(self, layer):
         """How far (m) the wind has carried a genre since frame_start: wind * elapsed time."""
+        if layer.shift is not None:
+            return tuple(layer.shift)
         elapsed = self.animation.elapsed_s(self.current_frame)
         u, v = self.wind_of(layer)
         return (u * elapsed, v * elapsed)
