@@ -98,6 +98,7 @@ def main(argv=None):
                                  "dense_s": dense_s, "speedup": dense_s / culled_s,
                                  "identical": bool(np.array_equal(culled.dense()[0], dense.dense()[0]))}
     report["per_genre"] = per_genre()
+    report["reuse"] = reuse()
     print_tables(report)
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "bake.json").write_text(json.dumps(report, indent=2))
@@ -117,6 +118,41 @@ def per_genre():
                      "evaluated_voxels_per_s": evaluated / seconds,
                      "active_voxels_per_s": r.stats["voxels_active"] / seconds})
     return rows
+
+
+def reuse(path=ROOT / "examples" / "mixed_sky.toml", repeats=3):
+    """Re-baking a frame where one genre changed, against that genre's share of a bake from scratch."""
+    s = sky.load(path)
+
+    def best(fn):
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    full = best(lambda: bake.bake(s))
+    nothing = bake.BakeCache()
+    bake.bake(s, cache=nothing)
+    unchanged = best(lambda: bake.bake(s, cache=nothing))
+    rows = []
+    for g in s.genres:
+        alone = sky.load(path)
+        alone.genres = [alone.layer(g.key)]
+        share = best(lambda: bake.bake(alone))
+
+        def rebake():
+            cache = bake.BakeCache()
+            bake.bake(s, cache=cache)
+            g.density *= 1.01                      # this genre's inputs change, the others' do not
+            t0 = time.perf_counter()
+            r = bake.bake(s, cache=cache)
+            g.density /= 1.01
+            assert r.stats["parts_evaluated"] == [g.key] or g.kind == "cumulonimbus", r.stats
+            return time.perf_counter() - t0
+        rows.append({"genre": g.key, "alone_s": share, "rebake_s": min(rebake() for _ in range(repeats))})
+    return {"sky": path.stem, "from_scratch_s": full, "nothing_changed_s": unchanged, "by_genre": rows}
 
 
 def print_tables(r):
@@ -141,6 +177,14 @@ def print_tables(r):
         print(f"| {row['sky']} | {row['voxel_m']:.0f} | {row['seconds']:.2f} | {row['voxels_evaluated'] / 1e6:.1f} M | "
               f"{row['voxels_active'] / 1e6:.2f} M | {row['evaluated_voxels_per_s'] / 1e6:.1f} M | "
               f"{row['active_voxels_per_s'] / 1e6:.2f} M |")
+    u = r["reuse"]
+    print(f"\nre-baking {u['sky']} with one genre changed (from scratch {u['from_scratch_s']:.2f} s, "
+          f"nothing changed {u['nothing_changed_s']:.2f} s):\n")
+    print("| changed genre | that genre alone (s) | re-bake (s) | re-bake / from scratch |")
+    print("|---|---|---|---|")
+    for row in u["by_genre"]:
+        print(f"| {row['genre']} | {row['alone_s']:.3f} | {row['rebake_s']:.3f} | "
+              f"{row['rebake_s'] / u['from_scratch_s'] * 100:.0f} % |")
     c = r["culled_vs_dense"]
     print(f"\nculled {c['culled_s']:.2f} s, dense {c['dense_s']:.2f} s: {c['speedup']:.1f}x faster, "
           f"identical grids: {c['identical']}")

@@ -196,3 +196,24 @@ def test_animation_renders_frame_by_frame_with_both_engines(blender, empty_scene
             inp.close()
         assert all(np.isfinite(f).all() and f.mean() > 0 for f in frames)
         assert not np.allclose(frames[0], frames[2])               # the clouds moved
+
+
+def test_the_cold_front_loads_with_its_keys_and_matches_the_core_coverage(blender, empty_scene, tmp_path):
+    from conftest import REPO
+    from addon.core import sky as sky_mod
+    path = REPO / "examples" / "cold_front" / "cold_front.toml"
+    assert blender.ops.multigenre.load_sky(filepath=str(path)) == {"FINISHED"}
+    s = empty_scene.multigenre_sky
+    assert len(s.genres) == 7 and (empty_scene.frame_start, empty_scene.frame_end) == (1, 25)
+    cu = next(g for g in s.genres if g.genre == "cumulus")
+    assert cu.coverage_source == "KEYS" and [k.frame for k in cu.coverage_keys] == [1, 13, 25]
+    assert cu.use_map_extent and tuple(cu.map_extent_x) == (-600000.0, 60000.0)
+    assert all(k.image.colorspace_settings.is_data for k in cu.coverage_keys)
+    core = sky_mod.load(path).at_frame(10)
+    ours = _bridge().to_sky(s, scene=empty_scene, frame=10)
+    for a, b in zip(core.genres, ours.genres):
+        assert (a.genre, a.species) == (b.genre, b.species)
+        assert core.shift_of(a) == pytest.approx(ours.shift_of(b))
+        ca = coverage.sample(a.coverage, core.domain, frame=10, shift=core.shift_of(a))
+        cb = coverage.sample(b.coverage, ours.domain, frame=10, shift=ours.shift_of(b))
+        assert np.abs(ca - cb).max() < 1e-3, a.key

@@ -66,3 +66,12 @@ def test_empty_sky_writes_a_valid_empty_file(small_sky, tmp_path):
     path = vdb.write(bake.bake(small_sky), tmp_path / "empty.vdb")
     grid = bundled.openvdb().read(str(path), "density")
     assert grid.activeVoxelCount() == 0
+
+
+def test_written_files_follow_the_umask_not_the_temporary_file(result, tmp_path):
+    import os
+    import stat
+    old = os.umask(0o022)
+    os.umask(old)
+    path = vdb.write(result, tmp_path / "shared.vdb")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~old

@@ -9,6 +9,8 @@ from . import bake as bake_mod
 from . import bundled
 
 GENERATOR = "Multigenre Clouds"
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 
 
 def metadata(result):
@@ -57,6 +59,7 @@ def write(result, path, _write=None):
         del grids
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)       # mkstemp makes it private; the file is for other tools too
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
