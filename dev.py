@@ -5,6 +5,7 @@
     python3.11 dev.py test     run the test suite
     python3.11 dev.py build    build the installable extension zip into dist/ (downloads the bundled wheels)
     python3.11 dev.py bench    run the bake benchmark (benchmarks/bake.py)
+    python3.11 dev.py assets   write the node-group asset library node_groups/multigenre_clouds.blend
 """
 import hashlib
 import os
@@ -88,9 +89,23 @@ def link_checkout_as_extension(bpy, user_resources):
     bpy.ops.preferences.addon_enable(module="bl_ext.dev.multigenre_clouds")
 
 
+def write_assets():
+    """Inside the venv: build the node groups and write node_groups/multigenre_clouds.blend."""
+    import tempfile
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="multigenre-assets-"))
+    import bpy
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
+    library = __import__("bl_ext.dev.multigenre_clouds.node_groups.library", fromlist=["library"])
+    print(f"wrote {library.write()}")
+    return 0
+
+
 def main(argv):
     command = argv[0] if argv else ""
-    if command not in ("run", "test", "build", "bench"):
+    if command == "_assets":
+        return write_assets()
+    if command not in ("run", "test", "build", "bench", "assets"):
         sys.exit(__doc__)
     ensure_venv()
     os.chdir(ROOT)
@@ -101,6 +116,8 @@ def main(argv):
     if command == "build":
         build()
         return 0
+    if command == "assets":
+        return run_python(str(ROOT / "dev.py"), "_assets")
     return run_python("benchmarks/bake.py", *argv[1:])
 
 

@@ -27,7 +27,7 @@ from . import coverage as coverage_mod
 from . import genres as genre_table
 from . import layer, terrain
 
-MODEL_VERSION = "1"
+MODEL_VERSION = "2"          # 2: noise offsets from the Random Value hash (node-group parity)
 BRICK = layer.BRICK
 _BRICK_BYTES = BRICK ** 3 * 4 * 2          # sigma and mu, float32
 _WRITE_FACTOR = 2.5                        # result arrays, VDB trees and the written copy
@@ -76,6 +76,7 @@ class CumulonimbusCells:
     boxes: np.ndarray           # (C, 6)
     shifts: np.ndarray          # (C, 2) metres the wind has carried each cell
     coverage: np.ndarray        # (nx, ny) float32, the entries' coverage combined (max)
+    owners: list = field(default_factory=list)  # the key of the entry each cell belongs to
 
 
 @dataclass
@@ -237,7 +238,7 @@ def _box_bricks(boxes, dom, shape):
 def _cumulonimbus_cells(sky, storms, zoff, warnings):
     from . import cumulonimbus
     dom = sky.domain
-    rows, centres, offsets, per_cell, shifts = [], [], [], [], []
+    rows, centres, offsets, per_cell, shifts, owners = [], [], [], [], [], []
     combined = np.zeros(storms[0][1].shape, np.float32)
     for g, cov in storms:
         combined = np.maximum(combined, cov)
@@ -257,11 +258,12 @@ def _cumulonimbus_cells(sky, storms, zoff, warnings):
             offsets.append(cumulonimbus.offsets_for(sky.seed, g.number, ci))
             per_cell.append(p)
             shifts.append(shift)
+            owners.append(g.key)
     if not rows:
         return None
     boxes = cumulonimbus.cell_boxes(per_cell, centres, sky.wind.upper_velocity, (zoff.min(), zoff.max()))
     return CumulonimbusCells([g for g, _ in storms], np.array(rows), np.array(centres, np.float64),
-                             np.array(offsets), boxes, np.array(shifts, np.float64), combined)
+                             np.array(offsets), boxes, np.array(shifts, np.float64), combined, owners)
 
 
 def dense_plan(sky):

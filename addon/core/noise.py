@@ -79,6 +79,15 @@ def hash_uint3(kx, ky, kz):
 
 
 @njit(cache=True)
+def hash_uint2(kx, ky):
+    """Jenkins lookup3 hash of two 32-bit integers: Blender's hash behind the Random Value node."""
+    init = 0xDEADBEEF + (2 << 2) + 13
+    a = (init + (kx & _M32)) & _M32
+    b = (init + (ky & _M32)) & _M32
+    return _final(a, b, init)
+
+
+@njit(cache=True)
 def hash_uint4(kx, ky, kz, kw):
     init = 0xDEADBEEF + (4 << 2) + 13
     a = (init + (kx & _M32)) & _M32
@@ -319,12 +328,19 @@ def completed_worley_points(points):
 def octave_offsets(seed, stream, octaves):
     """Deterministic per-octave coordinate offsets, in [0, 1000) noise units, for a seed and a stream id.
 
-    The node groups use the same offsets, so they are computed by the same hash."""
+    Each is what a Random Value node (Float, 0 to 1000) gives for that Seed and the ID
+    ``offset_id(stream, octave, axis)``, in float32, so the node groups compute the same offsets live."""
     out = np.empty((octaves, 3), np.float64)
     for o in range(octaves):
         for axis in range(3):
-            out[o, axis] = 1000.0 * int(hash_uint4(int(seed), int(stream), o, axis)) / 4294967296.0
+            unit = np.float32(hash_uint2(int(seed), offset_id(stream, o, axis))) / np.float32(4294967296.0)
+            out[o, axis] = np.float32(1000.0) * np.float32(unit)
     return out
+
+
+def offset_id(stream, octave, axis):
+    """The Random Value ID of one offset component: 16 octaves and 3 axes per stream."""
+    return (int(stream) * 16 + int(octave)) * 3 + int(axis)
 
 
 def fbm_perlin_points(points, octaves=4, lacunarity=2.0, gain=0.5, seed=0, stream=0):

@@ -1,0 +1,177 @@
+"""The Geometry Nodes groups: the grids they evaluate against the core's bake, voxel for voxel."""
+import numpy as np
+import pytest
+
+from addon.core import bake, bundled, genres, noise, sky as sky_mod
+from conftest import REPO
+
+PRESETS = sorted(p.stem for p in (REPO / "examples" / "genres").glob("*.toml"))
+
+
+def _module(name):
+    return __import__(f"bl_ext.dev.multigenre_clouds.node_groups.{name}", fromlist=[name])
+
+
+def cropped(preset, columns=24, coverage=None):
+    """A preset sky cut down to ``columns`` x ``columns`` voxel columns at its centre, over its genre's band."""
+    s = sky_mod.load(REPO / "examples" / "genres" / f"{preset}.toml")
+    d = s.domain
+    h = d.voxel_size
+    g = s.genres[0]
+    if g.kind == "cumulonimbus":
+        cx, cy = g.cells[0] if g.cells else ((d.x[0] + d.x[1]) / 2, (d.y[0] + d.y[1]) / 2)
+        half = columns * h / 2
+        d.x, d.y = (cx - half, cx + half), (cy - half, cy + half)
+        g.cells = [(cx, cy)]
+    else:
+        cx, cy = (d.x[0] + d.x[1]) / 2, (d.y[0] + d.y[1]) / 2
+        d.x, d.y = (cx - columns * h / 2, cx + columns * h / 2), (cy - columns * h / 2, cy + columns * h / 2)
+        lo, hi = genres.band(g.params)
+        d.z = (max(d.z[0], h * np.floor(lo / h) - 2 * h), min(d.z[1], h * np.ceil(hi / h) + 2 * h))
+    if coverage is not None:
+        g.coverage = coverage
+    elif g.coverage.source != "constant":
+        g.coverage = sky_mod.Coverage(source="constant", value=0.9)
+    return s
+
+
+def sky_object(blender, tree):
+    """A Volume object with the sky group as its modifier, evaluated at full resolution in the viewport too."""
+    obj = blender.data.objects.new("gn", blender.data.volumes.new("gn"))
+    blender.context.scene.collection.objects.link(obj)
+    mod = obj.modifiers.new("sky", "NODES")
+    mod.node_group = tree
+    items = tree.interface.items_tree
+    mod[items["Preview Voxel Size"].identifier] = items["Voxel Size"].default_value
+    return obj
+
+
+def read_grids(blender, obj, shape):
+    """The evaluated object's grids as (nx, ny, nz) arrays, with their transforms."""
+    import tempfile
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    depsgraph.update()
+    path = tempfile.mktemp(suffix=".vdb")
+    obj.evaluated_get(depsgraph).data.grids.save(path)
+    out = {}
+    for grid in bundled.openvdb().readAll(path)[0]:
+        arr = np.zeros(shape, np.float32)
+        grid.copyToArray(arr, ijk=(0, 0, 0))
+        out[grid.name] = (arr, grid.transform)
+    return out
+
+
+def node_grids(blender, tree, shape):
+    obj = sky_object(blender, tree)
+    try:
+        return read_grids(blender, obj, shape)
+    finally:
+        blender.data.objects.remove(obj)
+
+
+@pytest.fixture(scope="module")
+def groups(blender):
+    """The add-on's node groups, built once for the module (building them takes seconds)."""
+    return _module("sky_group").ensure_groups()
+
+
+def test_random_value_nodes_give_the_cores_octave_offsets(blender, empty_scene):
+    graph = _module("graph")
+    tree = graph.new_tree("offsets probe")
+    g = graph.Graph(tree)
+    g.input("Geometry", "GEOMETRY")
+    store = g.node("GeometryNodeStoreNamedAttribute", data_type="FLOAT_VECTOR")
+    store.inputs["Name"].default_value = "offset"
+    g.set(store.inputs["Geometry"], g.group_in.outputs["Geometry"])
+    g.set(store.inputs["Value"], g.random_offset(1234, 37.0, 5))
+    g.output("Geometry", "GEOMETRY", store.outputs[0])
+    mesh = blender.data.meshes.new("p")
+    mesh.from_pydata([(0, 0, 0)], [], [])
+    obj = blender.data.objects.new("p", mesh)
+    empty_scene.collection.objects.link(obj)
+    obj.modifiers.new("m", "NODES").node_group = tree
+    ev = obj.evaluated_get(blender.context.evaluated_depsgraph_get())
+    got = np.array(ev.data.attributes["offset"].data[0].vector)
+    np.testing.assert_allclose(got, noise.octave_offsets(1234, 37, 6)[5], rtol=0, atol=1e-4)
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_node_group_matches_the_core_for_every_genre(blender, groups, preset):
+    s = cropped(preset)
+    tree = _module("sky_group").build_sky_group(s)
+    core = bake.bake(s, dense=True)
+    sigma, mu = core.dense()
+    assert sigma.max() > 0, "the cropped sky must hold some cloud"
+    grids = node_grids(blender, tree, sigma.shape)
+    d = s.domain
+    origin = np.array(grids["density"][1].indexToWorld((0, 0, 0)))
+    np.testing.assert_allclose(origin, np.array(d.origin) + 0.5 * d.voxel_size, atol=1e-2)
+    err = np.abs(grids["density"][0] - sigma).max()
+    assert err <= 1e-3 * sigma.max(), f"{preset}: max |sigma error| {err:.3g} of peak {sigma.max():.3g}"
+    cloudy = sigma > 1e-3 * sigma.max()
+    assert np.abs(grids["mu"][0][cloudy] - mu[cloudy]).max() < 1e-2
+
+
+def test_image_coverage_and_wind_offset_match_the_core(blender, groups, tmp_path):
+    rng = np.random.default_rng(2)
+    from addon.core import maps
+    img = np.clip(maps.gaussian_filter(rng.uniform(size=(24, 24)), 2.0) * 3 - 1, 0, 1)
+    np.save(tmp_path / "cov.npy", img)
+    s = cropped("stratocumulus", coverage=sky_mod.Coverage(source="image", image=tmp_path / "cov.npy"))
+    s.animation.hours_per_frame = 1.0 / 3600.0          # a second per frame: at frame 31 the wind moved 30 s
+    s.frame = 31
+    tree = _module("sky_group").build_sky_group(s)
+    sigma, _ = bake.bake(s, dense=True).dense()
+    assert sigma.max() > 0 and (sigma.max(axis=2) == 0).any()      # patchy: the map matters
+    got = node_grids(blender, tree, sigma.shape)["density"][0]
+    # Compare where the wind-shifted point stays inside the map by more than half a pixel (at the rim
+    # Blender's Clip extension blends with black where the core holds the edge pixel).
+    d = s.domain
+    sx, sy = s.shift_of(s.genres[0])
+    xs, ys = maps.column_centres(d)
+    inner_x = (xs - sx >= d.x[0] + d.voxel_size / 2) & (xs - sx <= d.x[1] - d.voxel_size / 2)
+    inner_y = (ys - sy >= d.y[0] + d.voxel_size / 2) & (ys - sy <= d.y[1] - d.voxel_size / 2)
+    inner = inner_x[:, None] & inner_y[None, :]
+    assert inner.sum() > 300 and (sigma[inner].max(axis=-1) > 0).any()
+    assert np.abs(got - sigma)[inner].max() <= 1e-3 * sigma.max()
+
+
+def test_keyed_elapsed_time_moves_the_clouds_as_the_core_does(blender, groups):
+    s = cropped("cumulus_mediocris")
+    s.animation.hours_per_frame = 1.0 / 60.0            # a minute per frame
+    tree = _module("sky_group").build_sky_group(s)
+    obj = sky_object(blender, tree)
+    mod = obj.modifiers["sky"]
+    ident = tree.interface.items_tree["Elapsed Time (s)"].identifier
+    for frame in (1, 11):
+        mod[ident] = s.animation.elapsed_s(frame)
+        obj.keyframe_insert(f'modifiers["sky"]["{ident}"]', frame=frame)
+    grids = []
+    for frame in (1, 11):
+        blender.context.scene.frame_set(frame)
+        core, _ = bake.bake(s.at_frame(frame), dense=True).dense()
+        got = read_grids(blender, obj, core.shape)["density"][0]
+        assert np.abs(got - core).max() <= 1e-3 * core.max(), frame
+        grids.append(got)
+    assert not np.allclose(grids[0], grids[1])          # 600 s of wind moved the clouds
+    blender.context.scene.frame_set(1)
+    blender.data.objects.remove(obj)
+
+
+def test_an_unedited_group_bakes_exactly_like_its_sky_and_edits_reach_the_bake(blender, groups, tmp_path):
+    from addon.core import vdb
+    sg = _module("sky_group")
+    s = sky_mod.load(REPO / "examples" / "mixed_sky.toml")
+    tree = sg.build_sky_group(s)
+    back = sg.sky_from_group(tree, s)
+    a, b = bake.bake(s), bake.bake(back)
+    assert a.params_hash == b.params_hash
+    assert a.sigma.tobytes() == b.sigma.tobytes() and a.origins.tobytes() == b.origins.tobytes()
+    node = next(n for n in tree.nodes if n.label == "stratocumulus")
+    node.inputs["Base (m)"].default_value = 1500.0
+    node.inputs["Density"].default_value = 0.5
+    edited = sg.sky_from_group(tree, s)
+    assert edited.layer("stratocumulus").params["base_m"] == 1500.0
+    assert edited.layer("stratocumulus").density == 0.5
+    assert edited.layer("cirrus").params == s.layer("cirrus").params
+    assert bake.bake(edited).params_hash != a.params_hash
