@@ -5,11 +5,19 @@ Blender unit, so the material multiplies it by the metres in one unit
 (``scene.unit_settings.scale_length``, kept live by a driver); the volume
 object is scaled by the inverse, so the optical depth is the same whatever
 the scene's unit scale.
+
+mu, the model's ambient modulation, is not needed by a path tracer: Cycles gathers the sky's light
+inside the cloud itself, which is what the engine's mu * A term approximates.  The material reads the
+``mu`` grid only for an optional "Ambient Boost" (0 by default): an emission sigma * mu * boost * Ambient
+Colour per metre, the engine's ambient term, for renders with too few volume bounces to brighten deep
+cloud.  With boost 1 and the engine's ambient colour it adds exactly the engine's ambient in-scattering.
 """
 import bpy
 
 MATERIAL_NAME = "Multigenre Cloud"
 METRES_PER_UNIT_NODE = "Metres per unit"
+AMBIENT_BOOST_NODE = "Ambient Boost"
+AMBIENT_COLOUR_NODE = "Ambient Colour"
 
 
 def _drive_unit_scale(target, path, expression, scene, index=-1):
@@ -46,8 +54,37 @@ def build(scene):
     _drive_unit_scale(scale.outputs[0], "default_value", "s", scene)
     tree.links.new(scale.outputs[0], vol.inputs["Density"])
     tree.links.new(vol.outputs["Volume"], out.inputs["Volume"])
+    _ambient_emission(tree, scale, vol)
     scale.location, vol.location, out.location = (-300, 0), (0, 0), (300, 0)
     return mat
+
+
+def _ambient_emission(tree, scale, vol):
+    """Emission strength = density * mu * metres per unit * boost; colour = the ambient colour."""
+    density = tree.nodes.new("ShaderNodeAttribute")
+    density.attribute_name = "density"
+    mu = tree.nodes.new("ShaderNodeAttribute")
+    mu.attribute_name = "mu"
+    boost = tree.nodes.new("ShaderNodeValue")
+    boost.name = boost.label = AMBIENT_BOOST_NODE
+    boost.outputs[0].default_value = 0.0
+    colour = tree.nodes.new("ShaderNodeRGB")
+    colour.name = colour.label = AMBIENT_COLOUR_NODE
+    colour.outputs[0].default_value = (0.35, 0.5, 0.8, 1.0)
+    product = None
+    for socket in (density.outputs["Fac"], mu.outputs["Fac"], scale.outputs[0], boost.outputs[0]):
+        if product is None:
+            product = socket
+            continue
+        m = tree.nodes.new("ShaderNodeMath")
+        m.operation = "MULTIPLY"
+        tree.links.new(product, m.inputs[0])
+        tree.links.new(socket, m.inputs[1])
+        product = m.outputs[0]
+    tree.links.new(product, vol.inputs["Emission Strength"])
+    tree.links.new(colour.outputs[0], vol.inputs["Emission Color"])
+    for n, node in enumerate((density, mu, boost, colour)):
+        node.location = (-600, -200 - 150 * n)
 
 
 def drive_object_scale(obj, scene):

@@ -33,13 +33,17 @@ def build():
     offset = g.input("Wind Offset", "VECTOR", (0.0, 0.0, 0.0), description="Metres the wind has carried the cell")
     terrain = g.input("Terrain Height", "FLOAT", 0.0, description="Filtered terrain elevation (m), a field")
     seed = g.input("Seed", "INT", 0)
-    stream0 = g.input("Cell Stream", "INT", 0, description="(noise number * 64 + cell) * 8, as the core numbers")
+    species = genres.modelled_genres()["cumulonimbus"].default_species
+    defaults = genres.defaults("cumulonimbus", species)
+    stream0 = g.input("Cell Stream", "INT", genres.noise_number("cumulonimbus", species) * 64 * 8,
+                      description="(noise number * 64 + cell) * 8, as the core numbers")
     centre = g.input("Centre", "VECTOR", (0.0, 0.0, 0.0), description="Axis of the cell at the first frame (m)")
     upper = g.input("Upper Wind", "VECTOR", (0.0, 0.0, 0.0), description="Wind near the tropopause (m/s)")
     p = {}
     for spec in genres.parameter_specs("cumulonimbus"):
+        value = defaults[spec.name]
         p[spec.name] = g.input(socket_label(spec.name), "INT" if spec.integer else "FLOAT",
-                               int(spec.min) if spec.integer else spec.min, spec.min,
+                               int(value) if spec.integer else value, spec.min,
                                spec.max if spec.max != float("inf") else None, spec.doc)
 
     def stream(s):

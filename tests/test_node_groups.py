@@ -42,7 +42,8 @@ def sky_object(blender, tree):
     mod = obj.modifiers.new("sky", "NODES")
     mod.node_group = tree
     items = tree.interface.items_tree
-    mod[items["Preview Voxel Size"].identifier] = items["Voxel Size"].default_value
+    if "Preview Voxel Size" in items:
+        mod[items["Preview Voxel Size"].identifier] = items["Voxel Size"].default_value
     return obj
 
 
@@ -175,3 +176,97 @@ def test_an_unedited_group_bakes_exactly_like_its_sky_and_edits_reach_the_bake(b
     assert edited.layer("stratocumulus").density == 0.5
     assert edited.layer("cirrus").params == s.layer("cirrus").params
     assert bake.bake(edited).params_hash != a.params_hash
+
+
+def test_node_sky_object_is_live_and_bakes_its_node_values(blender, groups, tmp_path):
+    from addon.core import vdb
+    scene = blender.context.scene
+    s = scene.multigenre_sky
+    s.genres.clear()
+    s.x_range, s.y_range, s.z_range, s.voxel_size = (-600, 600), (-600, 600), (0, 1600), 50.0
+    s.output_path = str(tmp_path / "nodes.vdb")
+    blender.ops.multigenre.add_genre(genre="stratus")
+    assert blender.ops.multigenre.add_node_sky() == {"FINISHED"}
+    obj = s.node_sky_object
+    tree = obj.modifiers["Multigenre Sky"].node_group
+    assert tree.is_modifier and obj.data.materials[0].name == "Multigenre Cloud"
+    # Preview voxels in the viewport, final voxels in renders (Is Viewport).
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    preview = obj.evaluated_get(depsgraph).data.grids["density"]
+    assert preview is not None
+    node = next(n for n in tree.nodes if n.label == "stratus")
+    node.inputs["Density"].default_value = 0.25
+    assert blender.ops.multigenre.bake(source="NODES") == {"FINISHED"}
+    grids, meta = vdb.read_dense(tmp_path / "nodes.vdb", (24, 24, 32))
+    s.genres[0].density = 0.25                         # the same edit made in the settings instead
+    s.output_path = str(tmp_path / "settings.vdb")
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    again, meta2 = vdb.read_dense(tmp_path / "settings.vdb", (24, 24, 32))
+    assert grids["density"].max() > 0
+    assert grids["density"].tobytes() == again["density"].tobytes()
+    assert meta["params_hash"] == meta2["params_hash"]
+
+
+def test_world_setup_matches_the_engine_sun_and_zenith(blender, groups):
+    from addon.core.render import daylight
+    ws = __import__("bl_ext.dev.multigenre_clouds.addon.blender.world_setup", fromlist=["world_setup"])
+    scene = blender.context.scene
+    scene.multigenre_sky.sun_elevation, scene.multigenre_sky.sun_azimuth = 30.0, 120.0
+    assert blender.ops.multigenre.setup_world() == {"FINISHED"}
+    sun = blender.data.objects[ws.SUN_NAME]
+    z = np.array(sun.matrix_world.to_3x3().col[2])     # a Sun light shines along -Z: +Z points at the sun
+    np.testing.assert_allclose(z, np.array(ws.toward_sun(30.0, 120.0)), atol=1e-6)
+    strength, colour = daylight.sun_at_ground(30.0, 120.0)
+    emission = next(n for n in sun.data.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
+    assert emission.inputs["Strength"].default_value == pytest.approx(strength, rel=1e-6)
+    assert 0.5 < strength < 1.0 and colour[2] < colour[0]            # air dims and reddens the sun
+    # The calibrated sky has the engine's zenith luminance.
+    target = ws.luminance(daylight.zenith_radiance(30.0, 120.0))
+    got = ws.luminance(ws.render_world_radiance(scene.world, (0.0, 0.0, 1.0)))
+    assert got == pytest.approx(target, rel=0.05)
+    # And its brightest direction near the horizon is towards the sun's azimuth (the rotation convention).
+    toward = np.array(ws.toward_sun(5.0, 120.0))
+    away = np.array(ws.toward_sun(5.0, 300.0))
+    assert ws.luminance(ws.render_world_radiance(scene.world, toward)) > \
+        1.5 * ws.luminance(ws.render_world_radiance(scene.world, away))
+
+
+def test_the_asset_library_holds_every_group_in_its_catalogs_and_each_evaluates(blender, groups):
+    library = _module("library")
+    graph = _module("graph")
+    path = REPO / "node_groups" / "multigenre_clouds.blend"
+    cats = (REPO / "node_groups" / "blender_assets.cats.txt").read_text()
+    with blender.data.libraries.load(str(path), link=False, assets_only=True) as (src, dst):
+        names = [str(n) for n in src.node_groups]
+        dst.node_groups = list(names)
+    loaded = dict(zip(names, dst.node_groups))
+    genre_names = [n for n in names if n.startswith("Multigenre ") and n not in (
+        "Multigenre Layer", "Multigenre Volume") and not n.startswith("Multigenre Sky")]
+    assert len(genre_names) == 12        # 8 layer genres, cumulus as its 3 species, and the cumulonimbus
+    assert any(n.startswith("Multigenre Sky") for n in names)
+    for tree in loaded.values():
+        assert tree.asset_data is not None and tree.asset_data.catalog_id in cats
+    volume = loaded["Multigenre Volume"]
+    for name in genre_names:
+        tree = graph.new_tree(f"probe {name}")
+        g = graph.Graph(tree)
+        node = g.node("GeometryNodeGroup")
+        node.node_tree = loaded[name]
+        vol = g.node("GeometryNodeGroup")
+        vol.node_tree = volume
+        g.set(vol.inputs["Sigma"], node.outputs["Sigma"])
+        g.set(vol.inputs["Sigma Mu"], node.outputs["Sigma Mu"])
+        h = 100.0
+        if name.endswith("Cumulonimbus"):
+            lo, hi = (-4000.0, -4000.0, 1000.0), (4000.0, 4000.0, 11000.0)
+        else:
+            base = node.inputs["Base (m)"].default_value
+            top = base + 2.0 * node.inputs["Thickness (m)"].default_value
+            lo, hi = (-1600.0, -1600.0, base - 200.0), (1600.0, 1600.0, top)
+        vol.inputs["Min"].default_value, vol.inputs["Max"].default_value = lo, hi
+        vol.inputs["Voxel Size"].default_value = vol.inputs["Preview Voxel Size"].default_value = h
+        g.output("Geometry", "GEOMETRY", vol.outputs[0])
+        shape = tuple(int(round((b - a) / h)) + 1 for a, b in zip(lo, hi))
+        grids = node_grids(blender, tree, shape)
+        assert grids["density"][0].max() > 0, name
+        assert set(grids) == {"density", "mu"}

@@ -7,7 +7,7 @@ from bpy.props import EnumProperty, StringProperty
 from ..core import bake as bake_mod
 from ..core import sequence
 from ..core import sky as sky_mod
-from . import sky_bridge, volume
+from . import node_sky, sky_bridge, volume
 
 
 def _load_coverage_image(path):
@@ -87,29 +87,36 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         ("CURRENT", "Current Frame", "Bake the current frame to the output file"),
         ("RANGE", "Frame Range", "Bake the scene's frame range to a VDB sequence (output_####.vdb); genres "
                                  "whose coverage did not change between frames are not re-evaluated")])
+    source: EnumProperty(name="Source", items=[
+        ("SETTINGS", "Sky Settings", "The sky settings of the Clouds panel"),
+        ("NODES", "Node Sky", "The node-sky object's Geometry Nodes values (as its modifier shows them)")])
 
     def _prepare(self, context):
         """The (frame, sky) pairs to bake and the output pattern, read on the main thread."""
         scene = context.scene
         settings = scene.multigenre_sky
         pattern = volume.output_path(settings)
+        reader = node_sky.sky_of if self.source == "NODES" else self._settings_sky
         try:
             if self.frames == "CURRENT":
-                return [(scene.frame_current, sky_bridge.to_sky(settings, name=scene.name, scene=scene))], pattern
-            return self._range_skies(scene, settings), volume.sequence_pattern(pattern)
+                return [(scene.frame_current, reader(scene, settings, frame=scene.frame_current))], pattern
+            return self._range_skies(scene, settings, reader), volume.sequence_pattern(pattern)
         except (sky_mod.SkyFileError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return None
 
     @staticmethod
-    def _range_skies(scene, settings):
+    def _settings_sky(scene, settings, frame=None, **kw):
+        return sky_bridge.to_sky(settings, name=scene.name, scene=scene, frame=frame, **kw)
+
+    @staticmethod
+    def _range_skies(scene, settings, reader):
         current = scene.frame_current
         images, terrain, skies = {}, None, []
         try:
             for frame in range(scene.frame_start, scene.frame_end + 1):
                 scene.frame_set(frame)          # keyed properties (wind, densities, ...) take their values
-                sky = sky_bridge.to_sky(settings, name=scene.name, scene=scene, frame=frame, images=images,
-                                        terrain=terrain)
+                sky = reader(scene, settings, frame=frame, images=images, terrain=terrain)
                 terrain = sky.terrain.array
                 skies.append((frame, sky))
         finally:

@@ -56,6 +56,18 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("multigenre.bake", icon="RENDER_STILL").frames = "CURRENT"
         row.operator("multigenre.bake", text="Bake Frame Range", icon="RENDER_ANIMATION").frames = "RANGE"
+        box = layout.box()
+        box.label(text="Geometry Nodes and Cycles", icon="GEOMETRY_NODES")
+        row = box.row(align=True)
+        row.operator("multigenre.add_node_sky", icon="ADD")
+        if s.node_sky_object is not None:
+            op = row.operator("multigenre.bake", text="Bake Node Sky", icon="RENDER_STILL")
+            op.frames, op.source = "CURRENT", "NODES"
+        box.operator("multigenre.setup_world", icon="WORLD")
+        col = box.column(align=True)
+        col.label(text="Node groups as assets: add the add-on's node_groups")
+        col.label(text="folder in Preferences > File Paths > Asset Libraries")
+        col.operator("multigenre.add_asset_library", icon="ASSET_MANAGER")
 
     @staticmethod
     def _draw_genre(layout, g):

@@ -126,6 +126,8 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
                                       options={"PATH_SUPPORTS_BLEND_RELATIVE"}),
         "memory_budget_gb": FloatProperty(name="Memory Budget (GiB)", min=0.01, default=8.0),
         "volume_object": PointerProperty(name="Volume", type=bpy.types.Object),
+        "node_sky_object": PointerProperty(name="Node Sky", type=bpy.types.Object,
+                                           description="Volume object showing the sky with Geometry Nodes"),
     }
 
 
