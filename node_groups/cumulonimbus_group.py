@@ -6,7 +6,7 @@ wind, billows from completed Worley turbulence and the cirriform corolla; output
 from ..addon.core import bake, cumulonimbus as cb
 from ..addon.core import genres
 from .graph import Graph, new_tree
-from .layer_genre import socket_label
+from .layer_genre import COMMON_INPUTS, socket_label
 
 GROUP = "Multigenre Cumulonimbus"
 
@@ -28,11 +28,11 @@ def _profile_radius(g, z, p):
 def build():
     tree = new_tree(GROUP)
     g = Graph(tree, rows=16)
-    cov = g.input("Coverage", "FLOAT", 1.0, description="Coverage in [0, 1] (a field)")
-    density = g.input("Density", "FLOAT", 1.0, description="Multiplier on sigma and the corolla's sigma")
-    offset = g.input("Wind Offset", "VECTOR", (0.0, 0.0, 0.0), description="Metres the wind has carried the cell")
-    terrain = g.input("Terrain Height", "FLOAT", 0.0, description="Filtered terrain elevation (m), a field")
-    seed = g.input("Seed", "INT", 0)
+    common = {name: g.input(name, kind, default, description=doc) for name, kind, default, doc in COMMON_INPUTS
+              if name != "Genre Number"}
+    density, offset, terrain, seed = (common[k] for k in ("Density", "Wind Offset", "Terrain Height", "Seed"))
+    cov = g.coverage(common["Coverage"], common["Coverage Image"], common["Use Coverage Image"], common["Map Min"],
+                     common["Map Max"], offset)
     species = genres.modelled_genres()["cumulonimbus"].default_species
     defaults = genres.defaults("cumulonimbus", species)
     stream0 = g.input("Cell Stream", "INT", genres.noise_number("cumulonimbus", species) * 64 * 8,

@@ -127,6 +127,21 @@ class Graph:
     def position(self):
         return self.node("GeometryNodeInputPosition").outputs[0]
 
+    def coverage(self, value, image, use_image, map_min, map_max, offset):
+        """Coverage as ``core.coverage``: ``value`` times the image's first channel over the map extent
+        (Min to Max, metres), sampled at the position moved back by the wind offset; 0 beyond the map."""
+        px, py, _ = self.xyz(self.position())
+        ox, oy, _ = self.xyz(offset)
+        x0, y0, _ = self.xyz(map_min)
+        x1, y1, _ = self.xyz(map_max)
+        u = self.div(self.sub(self.sub(px, ox), x0), self.sub(x1, x0))
+        v = self.div(self.sub(self.sub(py, oy), y0), self.sub(y1, y0))
+        tex = self.node("GeometryNodeImageTexture", interpolation="Linear", extension="CLIP")
+        self.set(tex.inputs["Image"], image)
+        self.set(tex.inputs["Vector"], self.vec(u, v, 0.0))
+        red = self.xyz(tex.outputs["Color"])[0]
+        return self.mul(value, self.switch(use_image, 1.0, red))
+
     # ------------------------------------------------------------ the core's noises
     def noise(self, v):
         """Blender's Noise Texture Fac, as ``core.noise.noise_texture``."""

@@ -11,7 +11,11 @@ from .graph import Graph, new_tree
 LAYER_GROUP = "Multigenre Layer"
 PREFIX = "Multigenre "
 COMMON_INPUTS = (  # name, kind, default, description
-    ("Coverage", "FLOAT", 1.0, "Coverage C(x, y) in [0, 1] (a field: an image, a constant)"),
+    ("Coverage", "FLOAT", 1.0, "Coverage in [0, 1], or a multiplier on the coverage image (a field)"),
+    ("Use Coverage Image", "BOOLEAN", False, "Take the coverage from the image (first channel) over the map"),
+    ("Coverage Image", "IMAGE", None, "Coverage map: float, non-colour; its bottom row is the map's -y edge"),
+    ("Map Min", "VECTOR", (-5000.0, -5000.0, 0.0), "x and y (m) of the map's lower-left corner"),
+    ("Map Max", "VECTOR", (5000.0, 5000.0, 0.0), "x and y (m) of the map's upper-right corner"),
     ("Density", "FLOAT", 1.0, "Multiplier on sigma"),
     ("Wind Offset", "VECTOR", (0.0, 0.0, 0.0), "Metres the wind has carried the clouds (x, y)"),
     ("Terrain Height", "FLOAT", 0.0, "Filtered terrain elevation under the point (m), a field"),
@@ -93,7 +97,9 @@ def build_layer_group():
                                                  layer.STREAM_EROSION_PERLIN, layer.STREAM_EROSION_WORLEY, True))
     erosion = g.switch(g.math("GREATER_THAN", p["erosion_octaves"], 0.5), 0.0, erosion)
     d = g.mul(g.clamp01(g.sub(shape, erosion)), g.math("GREATER_THAN", shape, 0.0))
-    sigma = g.mul(g.mul(g.mul(common["Coverage"], g.mul(p["sigma"], common["Density"])), d), inside)
+    cov = g.coverage(common["Coverage"], common["Coverage Image"], common["Use Coverage Image"], common["Map Min"],
+                     common["Map Max"], common["Wind Offset"])
+    sigma = g.mul(g.mul(g.mul(cov, g.mul(p["sigma"], common["Density"])), d), inside)
     mu = g.lerp(p["mu_bottom"], p["mu_top"], h)
     g.output("Sigma", "FLOAT", sigma)
     g.output("Sigma Mu", "FLOAT", g.mul(sigma, mu))

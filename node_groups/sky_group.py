@@ -85,23 +85,22 @@ def _coverage_image(name, field):
     return img
 
 
-def _coverage_socket(g, sky, layer, offset):
-    """A constant, or an Image Texture of the coverage at the build frame, carried by the wind offset."""
+def set_coverage(node, sky, layer):
+    """A genre node's coverage: a constant, or an image of the coverage at the build frame over the domain
+    (one pixel per voxel column), which the node moves with its wind offset."""
     cov = layer.coverage
     if cov.source == "constant":
-        return cov.value
+        node.inputs["Coverage"].default_value = cov.value
+        node.inputs["Use Coverage Image"].default_value = False
+        return
     d = sky.domain
     field = coverage_mod.sample(cov, d, sky.seed, layer.number * 16 + 15, frame=sky.current_frame)
-    img = _coverage_image(f"{sky.name} {layer.key} coverage", field)
     nx, ny, _ = d.shape()
-    w, h = nx * d.voxel_size, ny * d.voxel_size
-    px, py, _ = g.xyz(g.position())
-    ox, oy, _ = g.xyz(offset)
-    uv = g.vec(g.div(g.sub(g.sub(px, ox), d.x[0]), w), g.div(g.sub(g.sub(py, oy), d.y[0]), h), 0.0)
-    tex = g.node("GeometryNodeImageTexture", interpolation="Linear", extension="CLIP")
-    tex.inputs["Image"].default_value = img
-    g.set(tex.inputs["Vector"], uv)
-    return g.xyz(tex.outputs["Color"])[0]
+    node.inputs["Coverage"].default_value = 1.0
+    node.inputs["Use Coverage Image"].default_value = True
+    node.inputs["Coverage Image"].default_value = _coverage_image(f"{sky.name} {layer.key} coverage", field)
+    node.inputs["Map Min"].default_value = (d.x[0], d.y[0], 0.0)
+    node.inputs["Map Max"].default_value = (d.x[0] + nx * d.voxel_size, d.y[0] + ny * d.voxel_size, 0.0)
 
 
 def group_name(sky):
@@ -141,7 +140,7 @@ def build_sky_group(sky):
                 outs.append((node, 1.0))
         for node, _ in outs:
             node.label = layer.key
-            g.set(node.inputs["Coverage"], _coverage_socket(g, sky, layer, offset))
+            set_coverage(node, sky, layer)
             node.inputs["Density"].default_value = layer.density
             g.set(node.inputs["Wind Offset"], offset)
             g.set(node.inputs["Seed"], seed)

@@ -217,3 +217,25 @@ def test_the_cold_front_loads_with_its_keys_and_matches_the_core_coverage(blende
         ca = coverage.sample(a.coverage, core.domain, frame=10, shift=core.shift_of(a))
         cb = coverage.sample(b.coverage, ours.domain, frame=10, shift=ours.shift_of(b))
         assert np.abs(ca - cb).max() < 1e-3, a.key
+
+
+def test_coverage_image_loads_from_a_file_as_data(blender, empty_scene, tmp_path):
+    from addon.core import bundled
+    s = _setup(empty_scene, tmp_path)
+    oiio = bundled.openimageio()
+    path = tmp_path / "painted.png"
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(16, 16, 1, "uint8"))
+    pixels = np.zeros((16, 16, 1), np.uint8)
+    pixels[:, 8:] = 255                                  # east half covered
+    out.write_image(pixels)
+    out.close()
+    assert blender.ops.multigenre.load_coverage_image(filepath=str(path)) == {"FINISHED"}
+    img = s.genres[0].coverage_image
+    assert s.genres[0].coverage_source == "IMAGE" and img.colorspace_settings.is_data
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    grids, _ = vdb.read_dense(tmp_path / "sky.vdb", (32, 32, 40))
+    columns = grids["density"].max(axis=2)
+    assert columns[17:].max() > 0 and columns[:15].max() == 0
+    with pytest.raises(RuntimeError, match="cannot load"):
+        blender.ops.multigenre.load_coverage_image(filepath=str(tmp_path / "missing.png"))
