@@ -59,6 +59,21 @@ def edited_image(item):
     return item.coverage_image
 
 
+def assign(item, img):
+    """Make ``img`` the coverage the user works on: the active key's, or the genre's single map."""
+    if item.coverage_source == "KEYS" and 0 <= item.active_key < len(item.coverage_keys):
+        item.coverage_keys[item.active_key].image = img
+    else:
+        item.coverage_source, item.coverage_image = "IMAGE", img
+
+
+def load_image(path):
+    """An image file as coverage data (non-colour); raises RuntimeError if Blender cannot read it."""
+    img = bpy.data.images.load(str(path), check_existing=True)
+    img.colorspace_settings.is_data = True
+    return img
+
+
 def coverage_images(scene):
     """Every image used as coverage by the scene's genres."""
     out = []
@@ -93,11 +108,7 @@ class MULTIGENRE_OT_new_coverage_image(_GenreOperator, bpy.types.Operator):
 
     def execute(self, context):
         settings, item = context.scene.multigenre_sky, active_genre(context)
-        img = new_image(f"{item.key} coverage", image_size(settings, item))
-        if item.coverage_source == "KEYS" and 0 <= item.active_key < len(item.coverage_keys):
-            item.coverage_keys[item.active_key].image = img
-        else:
-            item.coverage_source, item.coverage_image = "IMAGE", img
+        assign(item, new_image(f"{item.key} coverage", image_size(settings, item)))
         return {"FINISHED"}
 
 
@@ -111,17 +122,12 @@ class MULTIGENRE_OT_load_coverage_image(_GenreOperator, bpy.types.Operator):
     filter_glob: StringProperty(default="*.png;*.exr;*.tif;*.tiff;*.jpg", options={"HIDDEN"})
 
     def execute(self, context):
-        item = active_genre(context)
         try:
-            img = bpy.data.images.load(bpy.path.abspath(self.filepath), check_existing=True)
+            img = load_image(bpy.path.abspath(self.filepath))
         except RuntimeError as exc:
             self.report({"ERROR"}, f"cannot load {self.filepath}: {exc}")
             return {"CANCELLED"}
-        img.colorspace_settings.is_data = True
-        if item.coverage_source == "KEYS" and 0 <= item.active_key < len(item.coverage_keys):
-            item.coverage_keys[item.active_key].image = img
-        else:
-            item.coverage_source, item.coverage_image = "IMAGE", img
+        assign(active_genre(context), img)
         return {"FINISHED"}
 
     def invoke(self, context, event):

@@ -7,13 +7,7 @@ from bpy.props import EnumProperty, StringProperty
 from ..core import bake as bake_mod
 from ..core import sequence
 from ..core import sky as sky_mod
-from . import node_sky, sky_bridge, volume
-
-
-def _load_coverage_image(path):
-    img = bpy.data.images.load(str(path), check_existing=True)
-    img.colorspace_settings.is_data = True
-    return img
+from . import coverage_ops, node_sky, sky_bridge, volume
 
 
 class MULTIGENRE_OT_load_sky(bpy.types.Operator):
@@ -31,7 +25,7 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
         except sky_mod.SkyFileError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        sky_bridge.from_sky(sky, context.scene.multigenre_sky, _load_coverage_image)
+        sky_bridge.from_sky(sky, context.scene.multigenre_sky, coverage_ops.load_image)
         if sky.animation.frame_end > sky.animation.frame_start:
             context.scene.frame_start, context.scene.frame_end = sky.animation.frame_start, sky.animation.frame_end
         return {"FINISHED"}

@@ -62,7 +62,7 @@ class Coverage:
     softness: float = 0.1           # procedural: width of the transition
     array: object = None            # array: an in-memory 2-D map, rows top (+y) to bottom (Blender images)
     keys: list = field(default_factory=list)    # keys: CoverageKey in increasing frame order
-    interpolation: str = "linear"   # keys: linear | constant (hold the last key) | smooth (smoothstep)
+    interpolation: str = "linear"   # keys: linear | constant (hold the earlier key) | smooth (smoothstep)
     extent_x: tuple = None          # metres covered by the map; None: the domain's
     extent_y: tuple = None
     outside: str = "zero"
