@@ -17,7 +17,6 @@ from . import volumes as vol
 from ..genres import DATA_DIR
 
 MODES = ("full", "simplified")
-MAX_SHADOW_NODES = 24_000_000
 MAX_SHADOW_COARSENING = 2.0
 
 
@@ -211,7 +210,7 @@ def shadow_volume(packed, sun, preset):
         return [int(math.ceil(extent / size)) + 1 for extent, size in zip(hi - lo, (cell, cell, step))]
 
     dims = dims_for(cell, step)
-    scale = (np.prod(dims, dtype=float) / MAX_SHADOW_NODES) ** (1.0 / 3.0)
+    scale = (np.prod(dims, dtype=float) / (preset["shadow_max_mnodes"] * 1e6)) ** (1.0 / 3.0)
     if scale > 1.0:                                   # keep the table within memory
         cell, step = cell * scale, step * scale
         dims = dims_for(cell, step)
