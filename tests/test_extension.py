@@ -25,6 +25,7 @@ def test_zip_bundles_the_kernel_wheels_and_no_tests(extension_zip):
     assert any(n.startswith("wheels/llvmlite-") for n in names)
     assert "blender_manifest.toml" in names and "addon/core/noise.py" in names
     assert "node_groups/cloud_material.py" in names
+    assert {"node_groups/multigenre_clouds.blend", "node_groups/blender_assets.cats.txt"} <= set(names)
     assert not any(n.startswith(("tests/", "examples/", ".venv/", "benchmarks/")) for n in names)
 
 

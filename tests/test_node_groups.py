@@ -270,3 +270,14 @@ def test_the_asset_library_holds_every_group_in_its_catalogs_and_each_evaluates(
         grids = node_grids(blender, tree, shape)
         assert grids["density"][0].max() > 0, name
         assert set(grids) == {"density", "mu"}
+
+
+def test_asset_library_is_added_only_when_asked(blender, groups):
+    library = _module("library")
+    libraries = blender.context.preferences.filepaths.asset_libraries
+    before = len(libraries)
+    assert blender.ops.multigenre.add_asset_library() == {"FINISHED"}
+    assert len(libraries) == before + 1 and libraries[-1].name == "Multigenre Clouds"
+    assert blender.path.abspath(libraries[-1].path).rstrip("/") == str(library.HERE)
+    assert blender.ops.multigenre.add_asset_library() == {"CANCELLED"}          # not twice
+    blender.ops.preferences.asset_library_remove(index=len(libraries) - 1)
