@@ -13,10 +13,9 @@ from pathlib import Path
 import bpy
 
 from ..addon.core import sky as sky_mod
-from . import cumulonimbus_group, layer_genre, sky_group
+from . import LIBRARY, cumulonimbus_group, layer_genre, sky_group
 
-HERE = Path(__file__).resolve().parent
-LIBRARY = HERE / "multigenre_clouds.blend"
+HERE = LIBRARY.parent
 CATALOGS = {  # path -> fixed UUID, so rebuilding keeps users' catalog assignments
     "Multigenre Clouds/Genres": "5f2b7a52-37a4-4a0e-9a53-6f1c3b6d0a01",
     "Multigenre Clouds/Building Blocks": "5f2b7a52-37a4-4a0e-9a53-6f1c3b6d0a02",

@@ -16,7 +16,7 @@ import numpy as np
 from ..addon.core import coverage as coverage_mod
 from ..addon.core import genres
 from ..addon.core import sky as sky_mod
-from . import cumulonimbus_group, layer_genre
+from . import LIBRARY, cumulonimbus_group, layer_genre
 from .graph import Graph, new_tree
 
 VOLUME_GROUP = "Multigenre Volume"
@@ -59,10 +59,27 @@ def build_volume_group():
     return tree
 
 
-def ensure_groups():
-    """Build the genre, cumulonimbus and volume groups unless they exist; returns them by name."""
+def block_names():
+    """The groups a sky group is made of: the layer group, one per layer genre, the cumulonimbus, the volume."""
     names = [layer_genre.LAYER_GROUP, cumulonimbus_group.GROUP, VOLUME_GROUP]
-    if not all(bpy.data.node_groups.get(n) for n in names):
+    for genre, info in genres.modelled_genres().items():
+        if genres.kind_of(genre) == "layer":
+            names += [layer_genre.genre_group_name(genre, species) for species in info.species]
+    return names
+
+
+def ensure_groups(from_library=True):
+    """The genre, cumulonimbus and volume groups by name: those missing are appended from the shipped
+    library (fast; a test keeps it identical to the builders) or, failing that, built."""
+    missing = [n for n in block_names() if bpy.data.node_groups.get(n) is None]
+    if missing and from_library and LIBRARY.exists():
+        with bpy.data.libraries.load(str(LIBRARY), link=False) as (src, dst):
+            dst.node_groups = [n for n in src.node_groups if n in missing]
+        for tree in dst.node_groups:
+            if tree is not None:
+                tree.asset_clear()          # appended for use, not as assets of the user's file
+        missing = [n for n in block_names() if bpy.data.node_groups.get(n) is None]
+    if missing:
         layer_genre.build_all()
         cumulonimbus_group.build()
         build_volume_group()

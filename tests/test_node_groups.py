@@ -72,8 +72,8 @@ def node_grids(blender, tree, shape):
 
 @pytest.fixture(scope="module")
 def groups(blender):
-    """The add-on's node groups, built once for the module (building them takes seconds)."""
-    return _module("sky_group").ensure_groups()
+    """The add-on's node groups from the builders, once for the module (building them takes seconds)."""
+    return _module("sky_group").ensure_groups(from_library=False)
 
 
 def test_random_value_nodes_give_the_cores_octave_offsets(blender, empty_scene):
@@ -281,3 +281,49 @@ def test_asset_library_is_added_only_when_asked(blender, groups):
     assert blender.path.abspath(libraries[-1].path).rstrip("/") == str(library.HERE)
     assert blender.ops.multigenre.add_asset_library() == {"CANCELLED"}          # not twice
     blender.ops.preferences.asset_library_remove(index=len(libraries) - 1)
+
+
+def _structure(tree):
+    """What a group is made of: its interface (names, types, defaults), its nodes by type, its link count."""
+    sockets = []
+    for item in tree.interface.items_tree:
+        default = getattr(item, "default_value", None)
+        if hasattr(default, "__len__"):
+            default = tuple(round(v, 6) for v in default)
+        elif isinstance(default, float):
+            default = round(default, 6)
+        sockets.append((item.in_out, item.name, item.socket_type, default))
+    kinds = sorted(n.bl_idname for n in tree.nodes)
+    return sockets, kinds, len(tree.links)
+
+
+def test_the_shipped_library_is_what_the_builders_build(blender, groups):
+    sg = _module("sky_group")
+    with blender.data.libraries.load(str(REPO / "node_groups" / "multigenre_clouds.blend"), link=False) as (src, dst):
+        dst.node_groups = [n for n in src.node_groups if n in sg.block_names()]
+    shipped = {t.name.rsplit(".", 1)[0]: t for t in dst.node_groups}
+    assert set(shipped) == set(sg.block_names())
+    for name, tree in shipped.items():
+        assert _structure(tree) == _structure(groups[name]), f"{name} is stale: run python3.11 dev.py assets"
+    for tree in dst.node_groups:
+        blender.data.node_groups.remove(tree)
+
+
+def test_missing_groups_are_appended_from_the_library_and_match_the_core(blender, monkeypatch):
+    # Last in this module: it replaces the groups the other tests share.
+    sg = _module("sky_group")
+    for name in sg.block_names():
+        tree = blender.data.node_groups.get(name)
+        if tree is not None:
+            blender.data.node_groups.remove(tree)
+
+    def no_building():
+        raise AssertionError("the groups should come from the library, not the builders")
+    monkeypatch.setattr(sg.layer_genre, "build_all", no_building)
+    got = sg.ensure_groups()
+    assert all(name in got for name in sg.block_names())
+    assert all(got[name].asset_data is None for name in sg.block_names())     # not assets of this file
+    s = cropped("altocumulus")
+    sigma, _ = bake.bake(s, dense=True).dense()
+    grid = node_grids(blender, sg.build_sky_group(s), sigma.shape)["density"][0]
+    assert np.abs(grid - sigma).max() <= 1e-3 * sigma.max()
