@@ -57,11 +57,12 @@ def _render(args):
     frames = _frames(args, sky)
     paths = [sequence.frame_path(args.output, f, len(frames)) for f in frames]
     settings = from_sky.settings(sky, mode=args.mode, quality=args.quality)
+    settings.procedural = args.procedural
     cache = bake_mod.BakeCache()
     for frame, path in zip(frames, paths):
         sky_f = sky.at_frame(frame)
         baked = bake_mod.bake(sky_f, cache=cache) if sky_f.genres else None
-        scene = from_sky.scene(sky_f, baked=baked)
+        scene = from_sky.scene(sky_f, baked=baked, procedural=args.procedural)
         progress = _Progress(sys.stderr, f"rendering frame {frame}") if not args.quiet else None
         out = renderer.render(scene, settings, args.width, args.height,
                               progress=(lambda f: progress(f, "")) if progress else None)
@@ -109,6 +110,9 @@ def parser():
                    help="render frames A to B of the sky's animation; put #### in the output name for the number")
     r.add_argument("--mode", choices=("full", "simplified"), help="the paper's full or simplified mode")
     r.add_argument("--quality", choices=("draft", "default", "high", "reference"), help="quality preset")
+    r.add_argument("--procedural", action="store_true",
+                   help="evaluate the clouds from the model at every sample instead of the baked grids (a "
+                        "reference for small images: about 9x slower than the grid reference)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     r.set_defaults(run=_render)
     return p

@@ -5,6 +5,7 @@ import numpy as np
 
 from .. import bake as bake_mod
 from . import phase as ph
+from . import procedural as proc_mod
 from . import renderer as R
 from . import volumes as vol
 
@@ -37,17 +38,21 @@ def settings(sky, mode=None, quality=None):
                             atmosphere=r.atmosphere, ambient=r.ambient, ground_albedo=r.ground_albedo)
 
 
-def scene(sky, progress=None, baked=None):
-    """The render scene of a sky; ``baked`` reuses a BakeResult of the same sky."""
+def scene(sky, progress=None, baked=None, procedural=False):
+    """The render scene of a sky; ``baked`` reuses a BakeResult of the same sky.  ``procedural`` also packs
+    the model itself, for renders that evaluate it at every sample (``RenderSettings.procedural``)."""
     volumes = []
+    model = None
     if sky.genres:
         result = baked or bake_mod.bake(sky, progress=progress)
         if len(result.origins):
             volumes.append(vol.from_bake(result))
+            if procedural:
+                model = proc_mod.pack(bake_mod.plan(sky))
     for ref in sky.volumes:
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale))
     sun = R.Sun(sky.sun.elevation_deg, sky.sun.azimuth_deg, sky.sun.irradiance)
-    return R.RenderScene(camera(sky), sun, volumes, terrain(sky))
+    return R.RenderScene(camera(sky), sun, volumes, terrain(sky), model)
 
 
 def terrain(sky):

@@ -15,6 +15,7 @@ from numba import njit, prange
 
 from . import atmosphere as atm
 from . import phase as ph
+from . import procedural as pr
 from . import volumes as vol
 
 # Indices of the settings vector.
@@ -74,8 +75,16 @@ def ray_box(ox, oy, oz, dx, dy, dz, lo, hi):
     return t0, t1
 
 
+@njit(inline="always", cache=True)
+def _clouds_at(sig, mus, meta, w2i, proc, x, y, z):
+    """Cloud sigma and mu at a point: from the procedural model in the reference mode, else the grids."""
+    if proc[0][7] != 0.0:
+        return pr.sample(proc, x, y, z)
+    return vol.sample(sig, mus, meta, w2i, x, y, z)
+
+
 @njit(cache=True)
-def cloud_optical_depth(px, py, pz, dx, dy, dz, sig, mus, occ, meta, w2i, lo, hi, step, skip_step):
+def cloud_optical_depth(px, py, pz, dx, dy, dz, sig, mus, occ, meta, w2i, proc, lo, hi, step, skip_step):
     """Optical depth of the clouds from p along d, to the edge of the volumes' box."""
     t0, t1 = ray_box(px, py, pz, dx, dy, dz, lo, hi)
     if t1 <= 0.0 or t0 > t1:
@@ -89,7 +98,7 @@ def cloud_optical_depth(px, py, pz, dx, dy, dz, sig, mus, occ, meta, w2i, lo, hi
             t += skip + 1e-6 * skip_step
             continue
         dt = min(step, t1 - t)
-        s, _ = vol.sample(sig, mus, meta, w2i, px + (t + 0.5 * dt) * dx, py + (t + 0.5 * dt) * dy,
+        s, _ = _clouds_at(sig, mus, meta, w2i, proc, px + (t + 0.5 * dt) * dx, py + (t + 0.5 * dt) * dy,
                           pz + (t + 0.5 * dt) * dz)
         tau += s * dt
         if tau > TAU_MAX:
@@ -128,7 +137,7 @@ def shadow_lookup(shadow, frame, x, y, z):
 
 
 @njit(parallel=True, cache=True)
-def build_shadow(shadow, frame, sig, mus, occ, meta, w2i):
+def build_shadow(shadow, frame, sig, mus, occ, meta, w2i, proc):
     """Fill the light-space shadow volume: each column is one sun ray, integrated from its sunward end."""
     nu, nv, nw = shadow.shape
     step = frame[4]
@@ -145,20 +154,21 @@ def build_shadow(shadow, frame, sig, mus, occ, meta, w2i):
             w = frame[2] + (k + 0.5) * step
             x, y, z = bx + w * frame[11], by + w * frame[12], bz + w * frame[13]
             if vol.occupied(occ, meta, w2i, x, y, z):
-                s, _ = vol.sample(sig, mus, meta, w2i, x, y, z)
+                s, _ = _clouds_at(sig, mus, meta, w2i, proc, x, y, z)
                 tau += s * step
             shadow[i, j, k] = math.exp(-tau)
 
 
 @njit(cache=True)
-def _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, exact_setting):
+def _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, proc, lo, hi,
+                             exact_setting):
     """Cloud transmittance towards the sun: an exact secondary ray, or the shadow volume (cloud, air and ground
     samples each have their own setting, ``exact_setting``)."""
     if st[S_CLOUDS] == 0.0 or meta.shape[0] == 0:
         return 1.0
     if st[exact_setting] != 0.0:
-        return math.exp(-cloud_optical_depth(x, y, z, sun[0], sun[1], sun[2], sig, mus, occ, meta, w2i, lo, hi,
-                                             st[S_SHADOW_STEP], st[S_SKIP_STEP]))
+        return math.exp(-cloud_optical_depth(x, y, z, sun[0], sun[1], sun[2], sig, mus, occ, meta, w2i, proc, lo,
+                                             hi, st[S_SHADOW_STEP], st[S_SKIP_STEP]))
     return shadow_lookup(shadow, frame, x, y, z)
 
 
@@ -185,18 +195,18 @@ def _air(x, y, z, sun, lut, scratch):
 
 @njit(cache=True)
 def _step(ox, oy, oz, dx, dy, dz, t, dt, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame, sig, mus,
-          occ, meta, w2i, lo, hi, in_clouds, radiance, trans, scratch):
+          occ, meta, w2i, proc, lo, hi, in_clouds, radiance, trans, scratch):
     """One energy-conserving step of length dt, coefficients at its midpoint.  Returns the cloud sigma there."""
     tm = t + 0.5 * dt
     x, y, z = ox + tm * dx, oy + tm * dy, oz + tm * dz
     sigma_cl = 0.0
     mu = 0.0
     if in_clouds and st[S_CLOUDS] != 0.0:
-        sigma_cl, mu = vol.sample(sig, mus, meta, w2i, x, y, z)
+        sigma_cl, mu = _clouds_at(sig, mus, meta, w2i, proc, x, y, z)
     air = st[S_ATMOSPHERE] != 0.0
     t_cl_sun = 1.0
     if sigma_cl > 0.0 or (air and st[S_FULL] != 0.0):
-        t_cl_sun = _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, lo, hi,
+        t_cl_sun = _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, proc, lo, hi,
                                             S_EXACT_CLOUD_SHADOW if sigma_cl > 0.0 else S_EXACT_AIR_SHADOW)
     if air and (not in_clouds or abs(tm - scratch[SC_AIR_AT]) > AIR_REUSE_M):
         _air(x, y, z, sun, lut, scratch)
@@ -227,13 +237,13 @@ def _step(ox, oy, oz, dx, dy, dz, t, dt, sun, sun_e, st, lut, l_sun_cl, ambient,
 
 @njit(cache=True)
 def _march_air(ox, oy, oz, dx, dy, dz, t0, t1, steps, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
-               sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
+               sig, mus, occ, meta, w2i, proc, lo, hi, radiance, trans, scratch):
     if t1 <= t0:
         return
     dt = (t1 - t0) / steps
     for n in range(steps):
         _step(ox, oy, oz, dx, dy, dz, t0 + n * dt, dt, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
-              sig, mus, occ, meta, w2i, lo, hi, False, radiance, trans, scratch)
+              sig, mus, occ, meta, w2i, proc, lo, hi, False, radiance, trans, scratch)
 
 
 # terrain_frame = (x0, y0, x1, y1, h_min, h_max, enabled): heights[r, c] with row 0 at y1 (a map's top), column 0 at x0.
@@ -303,7 +313,7 @@ def terrain_normal(heights, tf, x, y):
 
 @njit(cache=True)
 def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl, ambient,
-          ground, heights, tf, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch):
+          ground, heights, tf, shadow, frame, sig, mus, occ, meta, w2i, proc, lo, hi, radiance, trans, scratch):
     """Radiance along one ray into radiance[0:3]; trans[0:3] the total and trans[3] the cloud transmittance.
     Returns the distance to the first surface or to where the clouds became opaque (inf if none)."""
     for c in range(3):
@@ -343,7 +353,7 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
     if c0 < c1:
         n0 = max(2, int(math.ceil(atm_steps * (c0 - t_start) / total)))
         _march_air(ox, oy, oz, dx, dy, dz, t_start, c0, n0, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
-                   sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
+                   sig, mus, occ, meta, w2i, proc, lo, hi, radiance, trans, scratch)
         t = c0
         opaque_at = math.inf
         while t < c1:
@@ -357,7 +367,7 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
                 dt = skip + 1e-6 * st[S_SKIP_STEP]       # exactly to the next brick boundary
             dt = min(dt, c1 - t)
             _step(ox, oy, oz, dx, dy, dz, t, dt, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame, sig,
-                  mus, occ, meta, w2i, lo, hi, inside, radiance, trans, scratch)
+                  mus, occ, meta, w2i, proc, lo, hi, inside, radiance, trans, scratch)
             if opaque_at == math.inf and trans[3] < 0.5:
                 opaque_at = t + dt
             t += dt
@@ -365,10 +375,10 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
         if max(trans[0], trans[1], trans[2]) >= st[S_T_MIN]:
             n1 = max(2, int(math.ceil(atm_steps * (t_end - c1) / total)))
             _march_air(ox, oy, oz, dx, dy, dz, c1, t_end, n1, sun, sun_e, st, lut, l_sun_cl, ambient, shadow, frame,
-                       sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
+                       sig, mus, occ, meta, w2i, proc, lo, hi, radiance, trans, scratch)
     else:
         _march_air(ox, oy, oz, dx, dy, dz, t_start, t_end, max(2, atm_steps), sun, sun_e, st, lut, l_sun_cl,
-                   ambient, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, radiance, trans, scratch)
+                   ambient, shadow, frame, sig, mus, occ, meta, w2i, proc, lo, hi, radiance, trans, scratch)
     t_sun = scratch[SC_T_SUN:SC_T_SUN + 3]
     if hit_ground and t_ground <= t_end + 1e-6:
         x, y, z = ox + t_ground * dx, oy + t_ground * dy, oz + t_ground * dz
@@ -383,7 +393,7 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
             _atm_sun(lut, x, y, z, sun, t_sun)
         else:
             t_sun[:] = 1.0
-        t_cl = _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, lo, hi,
+        t_cl = _sun_cloud_transmittance(x, y, z, sun, st, shadow, frame, sig, mus, occ, meta, w2i, proc, lo, hi,
                                         S_EXACT_GROUND_SHADOW)
         for c in range(3):
             irradiance = sun_e[c] * cos_n * t_sun[c] * t_cl + ground[3 + c]
@@ -396,7 +406,7 @@ def trace(ox, oy, oz, dx, dy, dz, t_clip0, t_clip1, sun, sun_e, st, lut, pk, pp,
 
 @njit(parallel=True, cache=True)
 def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc, pv, l_sun_cl, ambient, ground,
-                heights, tf, shadow, frame, sig, mus, occ, meta, w2i, lo, hi, out_rgb, out_trans, out_depth):
+                heights, tf, shadow, frame, sig, mus, occ, meta, w2i, proc, lo, hi, out_rgb, out_trans, out_depth):
     """Render rows row0..row1-1 of the image into out_* (rows bottom to top)."""
     n = (row1 - row0) * width
     for idx in prange(n):
@@ -408,7 +418,7 @@ def render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pk, pp, pc,
         scratch = np.empty(N_SCRATCH)
         depth = trace(cam[0], cam[1], cam[2], dx, dy, dz, cam[C_CLIP_START], cam[C_CLIP_END], sun, sun_e, st,
                       lut, pk, pp, pc, pv, l_sun_cl, ambient, ground, heights, tf, shadow, frame, sig, mus, occ,
-                      meta, w2i, lo, hi, radiance, trans, scratch)
+                      meta, w2i, proc, lo, hi, radiance, trans, scratch)
         for c in range(3):
             out_rgb[j, i, c] = radiance[c]
         out_trans[j, i] = trans[3]
@@ -429,13 +439,13 @@ def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, heights, tf, out
     pp = np.zeros(4)
     l_sun = np.zeros(3)
     amb = np.zeros(3)
+    no_proc = pr.empty_pack()
     for n in prange(dirs.shape[0]):
         radiance = np.empty(3)
         trans = np.empty(4)
         scratch = np.empty(N_SCRATCH)
         trace(ox, oy, oz, dirs[n, 0], dirs[n, 1], dirs[n, 2], 0.0, math.inf, sun, sun_e, st, lut, 0, pp, pv, pv,
-              l_sun, amb, ground, heights, tf, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, box, box,
-              radiance,
-              trans, scratch)
+              l_sun, amb, ground, heights, tf, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, no_proc, box,
+              box, radiance, trans, scratch)
         for c in range(3):
             out[n, c] = radiance[c]

@@ -13,6 +13,7 @@ import numpy as np
 from . import atmosphere as atm
 from . import integrator as it
 from . import phase as ph
+from . import procedural
 from . import volumes as vol
 from ..genres import DATA_DIR
 
@@ -98,6 +99,7 @@ class RenderSettings:
     sun_disk: bool = True
     ground_albedo: tuple = (0.1, 0.1, 0.1)
     preset_overrides: dict = field(default_factory=dict)   # replace entries of the quality preset (tests, studies)
+    procedural: bool = False        # evaluate sigma and mu from the model at every sample, not from the grids
 
     def preset(self):
         preset = dict(quality_presets()[self.quality])
@@ -134,6 +136,7 @@ class RenderScene:
     sun: Sun
     volumes: list = field(default_factory=list)
     terrain: Terrain = None
+    procedural: tuple = None        # the clouds' model (procedural.pack), for renders with settings.procedural
 
 
 @dataclass
@@ -191,7 +194,7 @@ def fibonacci_directions(n, upper_only=False):
 SHADOW_KEYS = ("cloud_shadows", "air_shadows", "ground_shadows")
 
 
-def shadow_volume(packed, sun, preset):
+def shadow_volume(packed, sun, preset, proc):
     """The light-space shadow volume of the clouds: cloud transmittance towards the sun on a grid whose columns
     are sun rays (so each column is integrated exactly, with no smearing between columns)."""
     w = np.asarray(sun, float)
@@ -216,7 +219,8 @@ def shadow_volume(packed, sun, preset):
         dims = dims_for(cell, step)
     frame = np.concatenate([[lo[0], lo[1], lo[2], cell, step], u, v, w])
     shadow = np.ones(dims, np.float32)
-    it.build_shadow(shadow, frame, packed.sigma, packed.mu, packed.occupancy, packed.meta, packed.world_to_index)
+    it.build_shadow(shadow, frame, packed.sigma, packed.mu, packed.occupancy, packed.meta, packed.world_to_index,
+                    proc)
     return shadow, frame
 
 
@@ -244,7 +248,7 @@ def _settings_vector(settings, preset, packed):
     return st
 
 
-def precompute(scene, settings, packed, st, preset):
+def precompute(scene, settings, packed, st, preset, proc):
     """L_sun^cl, A, the ground's ambient irradiance, and the shadow volume, for one frame."""
     lut = _lut()
     sun = scene.sun.vector()
@@ -278,12 +282,21 @@ def precompute(scene, settings, packed, st, preset):
     shadow, frame = np.ones((2, 2, 2), np.float32), np.zeros(it.N_FRAME)
     users = [k for k in SHADOW_KEYS if preset[k] == "volume" and (k != "air_shadows" or settings.mode == "full")]
     if packed.count and st[it.S_CLOUDS] and users:
-        shadow, frame = shadow_volume(packed, sun[:3], preset)
+        shadow, frame = shadow_volume(packed, sun[:3], preset, proc)
         if frame[3] > MAX_SHADOW_COARSENING * preset["shadow_voxels"] * packed.min_voxel:
             # The memory cap made the volume too coarse for this scene (very wide or very fine volumes):
             # cloud samples march exact sun rays instead.
             st[it.S_EXACT_CLOUD_SHADOW] = 1.0
     return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame
+
+
+def _procedural(scene, settings):
+    """The model's pack when the settings ask for it (the grids still say where the clouds are), else none."""
+    if not settings.procedural:
+        return procedural.empty_pack()
+    if scene.procedural is None:
+        raise ValueError("procedural rendering needs a scene made from a sky (from_sky.scene(..., procedural=True))")
+    return scene.procedural
 
 
 def render(scene, settings, width, height, progress=None, should_cancel=None, tile_rows=16, on_tile=None):
@@ -300,7 +313,8 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
     t0 = time.perf_counter()
     packed = vol.pack(scene.volumes if settings.clouds else [])
     st = _settings_vector(settings, preset, packed)
-    lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame = precompute(scene, settings, packed, st, preset)
+    proc = _procedural(scene, settings)
+    lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame = precompute(scene, settings, packed, st, preset, proc)
     t_pre = time.perf_counter() - t0
     cam = scene.camera.vector(width, height)
     if scene.terrain is not None and settings.ground:
@@ -319,8 +333,8 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
         row1 = min(height, row0 + tile_rows)
         it.render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pr.kind, pr.params, pr.cos_table,
                        pr.values, l_sun_cl, ambient, ground, heights, tf, shadow, frame, packed.sigma, packed.mu,
-                       packed.occupancy, packed.meta, packed.world_to_index, packed.box_min, packed.box_max, rgb,
-                       trans, depth)
+                       packed.occupancy, packed.meta, packed.world_to_index, proc, packed.box_min, packed.box_max,
+                       rgb, trans, depth)
         if on_tile is not None:
             on_tile(row0, row1, rgb, trans, depth)
         if progress is not None:
