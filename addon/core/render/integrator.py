@@ -77,8 +77,11 @@ def ray_box(ox, oy, oz, dx, dy, dz, lo, hi):
 
 @njit(inline="always", cache=True)
 def _clouds_at(sig, mus, meta, w2i, proc, x, y, z):
-    """Cloud sigma and mu at a point: from the procedural model in the reference mode, else the grids."""
-    if proc[0][7] != 0.0:
+    """Cloud sigma and mu at a point: from the procedural model when ``proc`` is one, else the grids.
+
+    ``proc`` is None for grid renders: numba then compiles this branch away, so the grid path is what it
+    was before the model path existed (a run-time test here slowed grid renders by about 40 %)."""
+    if proc is not None:
         return pr.sample(proc, x, y, z)
     return vol.sample(sig, mus, meta, w2i, x, y, z)
 
@@ -439,13 +442,12 @@ def sky_radiance(ox, oy, oz, dirs, sun, sun_e, st, lut, ground, heights, tf, out
     pp = np.zeros(4)
     l_sun = np.zeros(3)
     amb = np.zeros(3)
-    no_proc = pr.empty_pack()
     for n in prange(dirs.shape[0]):
         radiance = np.empty(3)
         trans = np.empty(4)
         scratch = np.empty(N_SCRATCH)
         trace(ox, oy, oz, dirs[n, 0], dirs[n, 1], dirs[n, 2], 0.0, math.inf, sun, sun_e, st, lut, 0, pp, pv, pv,
-              l_sun, amb, ground, heights, tf, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, no_proc, box,
+              l_sun, amb, ground, heights, tf, shadow, frame, no_sig, no_sig, no_occ, no_meta, no_w2i, None, box,
               box, radiance, trans, scratch)
         for c in range(3):
             out[n, c] = radiance[c]

@@ -14,13 +14,13 @@ from .. import cumulonimbus, layer
 
 def pack(plan):
     """The procedural clouds of a bake plan (``core.bake.plan``) as a tuple of arrays for the kernels."""
-    if plan is None:
-        return empty_pack()
     d = plan.sky.domain
     nx, ny, nz = plan.shape
-    grid = np.array([d.x[0], d.y[0], d.z[0], d.voxel_size, nx, ny, nz, 1.0])
+    grid = np.array([d.x[0], d.y[0], d.z[0], d.voxel_size, nx, ny, nz])
     c = plan.cells
-    cells = ((c.params, c.centres, c.offsets, c.shifts, c.coverage) if c is not None else empty_pack()[6:11])
+    cells = ((c.params, c.centres, c.offsets, c.shifts, c.coverage) if c is not None else
+             (np.zeros((0, 20)), np.zeros((0, 2)), np.zeros((0, cumulonimbus.N_STREAMS, cumulonimbus.MAX_OCTAVES, 3)),
+              np.zeros((0, 2)), np.zeros((1, 1), np.float32)))
     return (grid, np.ascontiguousarray(plan.params), np.ascontiguousarray(plan.offsets),
             np.ascontiguousarray(plan.coverage), np.ascontiguousarray(plan.shifts, np.float64),
             np.ascontiguousarray(plan.zoff, np.float64), np.ascontiguousarray(cells[0], np.float64),
@@ -49,7 +49,7 @@ def sample(proc, x, y, z):
     """(sigma, mu) of the procedural model at a world point: the bake's sum over genres, with no grid."""
     grid, params, offsets, coverage, shifts, zoff, c_params, c_centres, c_offsets, c_shifts, c_cov, upper = proc
     x0, y0, z0, h = grid[0], grid[1], grid[2], grid[3]
-    if (grid[7] == 0.0 or x < x0 or y < y0 or z < z0 or x > x0 + grid[4] * h or y > y0 + grid[5] * h
+    if (x < x0 or y < y0 or z < z0 or x > x0 + grid[4] * h or y > y0 + grid[5] * h
             or z > z0 + grid[6] * h):
         return 0.0, 0.0
     terrain = _columns(zoff, grid, x, y)
@@ -81,12 +81,3 @@ def sample(proc, x, y, z):
                     sigma += cov * s
                     smu += cov * s * mu
     return sigma, (min(1.0, max(0.0, smu / sigma)) if sigma > 0.0 else 0.0)
-
-
-@njit(cache=True)
-def empty_pack():
-    """The pack of a scene without procedural clouds: the grids are sampled (the kernels always take one)."""
-    return (np.zeros(8), np.zeros((0, 22)), np.zeros((0, layer.N_STREAMS, layer.MAX_OCTAVES, 3)),
-            np.zeros((0, 1, 1), np.float32), np.zeros((0, 2)), np.zeros((1, 1)), np.zeros((0, 20)),
-            np.zeros((0, 2)), np.zeros((0, cumulonimbus.N_STREAMS, cumulonimbus.MAX_OCTAVES, 3)),
-            np.zeros((0, 2)), np.zeros((1, 1), np.float32), np.zeros(2))

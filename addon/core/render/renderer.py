@@ -13,7 +13,6 @@ import numpy as np
 from . import atmosphere as atm
 from . import integrator as it
 from . import phase as ph
-from . import procedural
 from . import volumes as vol
 from ..genres import DATA_DIR
 
@@ -291,9 +290,9 @@ def precompute(scene, settings, packed, st, preset, proc):
 
 
 def _procedural(scene, settings):
-    """The model's pack when the settings ask for it (the grids still say where the clouds are), else none."""
+    """The model's pack when the settings ask for it (the grids still say where the clouds are), else None."""
     if not settings.procedural:
-        return procedural.empty_pack()
+        return None
     if scene.procedural is None:
         raise ValueError("procedural rendering needs a scene made from a sky (from_sky.scene(..., procedural=True))")
     return scene.procedural
