@@ -112,7 +112,7 @@ def parser():
     r.add_argument("--quality", choices=("draft", "default", "high", "reference"), help="quality preset")
     r.add_argument("--procedural", action="store_true",
                    help="evaluate the clouds from the model at every sample instead of the baked grids (a "
-                        "reference for small images: about 9x slower than the grid reference)")
+                        "reference for small images: 15 to 20 times slower than the grid reference)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     r.set_defaults(run=_render)
     return p
