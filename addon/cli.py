@@ -58,10 +58,8 @@ def _render(args):
     paths = [sequence.frame_path(args.output, f, len(frames)) for f in frames]
     settings = from_sky.settings(sky, mode=args.mode, quality=args.quality)
     settings.procedural = args.procedural
-    cache = bake_mod.BakeCache()
-    for frame, path in zip(frames, paths):
-        sky_f = sky.at_frame(frame)
-        baked = bake_mod.bake(sky_f, cache=cache) if sky_f.genres else None
+    skies = [(f, sky.at_frame(f)) for f in frames]
+    for (frame, sky_f, baked), path in zip(sequence.baked_frames(skies), paths):
         scene = from_sky.scene(sky_f, baked=baked, procedural=args.procedural)
         progress = _Progress(sys.stderr, f"rendering frame {frame}") if not args.quiet else None
         out = renderer.render(scene, settings, args.width, args.height,

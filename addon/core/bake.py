@@ -311,11 +311,13 @@ class _Unit:
         self.name, self.key, self.origins, self.evaluate = name, key, origins, evaluate
 
 
-def _units(p, dense):
+def _units(p, dense, keyed):
+    """The parts to evaluate; with ``keyed`` each carries a hash of its inputs (for a BakeCache), else None."""
     dom = p.sky.domain
     nx, ny, nz = p.shape
     grid = (dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz)
-    common = (grid, dense, _digest(p.zoff))
+    digest = _digest if keyed else (lambda *inputs: None)
+    common = (grid, dense, digest(p.zoff))
     units = []
     for gi, g in enumerate(p.layers):
         sl = slice(gi, gi + 1)
@@ -324,7 +326,7 @@ def _units(p, dense):
             ones = np.ones((len(o), 1), bool)
             layer.evaluate_bricks(o, ones, p.params[sl], p.offsets[sl], p.coverage[sl], p.shifts[sl], p.zoff,
                                   *grid, sig, smu, not dense)
-        key = _digest("layer", common, p.params[gi], p.offsets[gi], p.coverage[gi], p.shifts[gi])
+        key = digest("layer", common, p.params[gi], p.offsets[gi], p.coverage[gi], p.shifts[gi])
         units.append(_Unit(g.key, key, p.origins[p.masks[:, gi]], run))
     if p.cells is not None:
         from . import cumulonimbus
@@ -335,7 +337,7 @@ def _units(p, dense):
         def run(o, sig, smu):
             cumulonimbus.evaluate_bricks(o, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, p.zoff,
                                          upper, *grid, sig, smu)
-        key = _digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, upper)
+        key = digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, upper)
         units.append(_Unit(",".join(g.key for g in c.layers), key, o, run))
     return units
 
@@ -392,22 +394,23 @@ def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024,
     t0 = time.perf_counter()
     p = dense_plan(sky) if dense else plan(sky)
     _check_budget(sky, p.memory_bytes)
-    units = _units(p, dense)
+    units = _units(p, dense, keyed=cache is not None)
     known = cache.parts if cache is not None else {}
     todo = [u for u in units if u.key not in known]
     total = max(1, sum(len(u.origins) for u in todo))
     done = 0
-    parts = {}
+    parts = []
     for u in units:
-        if u.key in known:
-            parts[u.key] = known[u.key]
+        if u in todo:
+            part, done = _evaluate(u, chunk_bricks, done, total, progress, should_cancel)
         else:
-            parts[u.key], done = _evaluate(u, chunk_bricks, done, total, progress, should_cancel)
+            part = known[u.key]
+        parts.append(part)
     if should_cancel is not None and should_cancel():
         raise BakeCancelled("bake cancelled")
     if cache is not None:
-        cache.parts = parts
-    origins, sigma, mu = _merge([parts[u.key] for u in units], p.shape)
+        cache.parts = {u.key: part for u, part in zip(units, parts)}
+    origins, sigma, mu = _merge(parts, p.shape)
     _finish_mu(sigma, mu)
     if progress is not None:
         progress(1.0, f"{len(origins)} bricks")

@@ -42,28 +42,34 @@ def frame_path(pattern, frame, frame_count=2):
     return parent / _HASHES.sub(number, name)
 
 
+def baked_frames(skies, progress=None, should_cancel=None):
+    """Bake (frame, sky) pairs in order, yielding (frame, sky, result); each genre whose inputs did not change
+    is reused from the frame before.  ``progress(fraction, message)`` covers the whole range."""
+    cache = bake_mod.BakeCache()
+    for n, (frame, sky) in enumerate(skies):
+        def frame_progress(fraction, message, n=n, frame=frame):
+            if progress is not None:
+                progress((n + fraction) / len(skies), f"frame {frame}: {message}")
+        yield frame, sky, bake_mod.bake(sky, progress=frame_progress, should_cancel=should_cancel, cache=cache)
+
+
 def bake_frames(sky, frames, pattern, progress=None, should_cancel=None, on_frame=None):
     """Bake each frame of a sky and write it; see :func:`bake_skies`."""
     return bake_skies([(f, sky.at_frame(f)) for f in frames], pattern, progress, should_cancel, on_frame)
 
 
 def bake_skies(skies, pattern, progress=None, should_cancel=None, on_frame=None):
-    """Bake (frame, sky) pairs in order and write each to its numbered path; genres whose inputs did not
-    change are reused from the frame before.
+    """Bake (frame, sky) pairs (:func:`baked_frames`) and write each to its numbered path.
 
-    ``progress(fraction, message)`` covers the whole range; ``on_frame(frame, path, result)`` after each
-    write.  Returns a list of per-frame records (frame, path, seconds, parts evaluated and reused)."""
+    ``on_frame(frame, path, result)`` after each write.  Returns a list of per-frame records (frame, path,
+    seconds, parts evaluated and reused)."""
     paths = [frame_path(pattern, f, len(skies)) for f, _ in skies]
-    cache = bake_mod.BakeCache()
     records = []
-    for n, ((frame, sky), path) in enumerate(zip(skies, paths)):
-        def frame_progress(fraction, message, n=n, frame=frame):
-            if progress is not None:
-                progress((n + fraction) / len(skies), f"frame {frame}: {message}")
+    for (frame, _, result), path in zip(baked_frames(skies, progress, should_cancel), paths):
         t0 = time.perf_counter()
-        result = bake_mod.bake(sky, progress=frame_progress, should_cancel=should_cancel, cache=cache)
         vdb.write(result, path)
-        records.append({"frame": frame, "path": str(path), "seconds": time.perf_counter() - t0,
+        records.append({"frame": frame, "path": str(path),
+                        "seconds": result.stats["seconds"] + time.perf_counter() - t0,
                         "evaluated": result.stats["parts_evaluated"], "reused": result.stats["parts_reused"],
                         "voxels_active": result.stats["voxels_active"]})
         if on_frame is not None:

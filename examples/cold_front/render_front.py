@@ -18,7 +18,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 sys.path.insert(0, str(REPO))
 
-from addon.core import bake, sequence, sky as sky_mod, vdb  # noqa: E402
+from addon.core import sequence, sky as sky_mod, vdb  # noqa: E402
 from addon.core.render import from_sky, image, renderer  # noqa: E402
 
 STRIP_FRAMES = (4, 8, 11, 13, 16, 20)
@@ -26,13 +26,9 @@ STRIP_FRAMES = (4, 8, 11, 13, 16, 20)
 
 def render_frames(sky, frames, out, width, height, quality, write_vdb=True):
     settings = from_sky.settings(sky, quality=quality)
-    cache = bake.BakeCache()
     rows = []
-    for frame in frames:
-        s = sky.at_frame(frame)
-        t0 = time.perf_counter()
-        result = bake.bake(s, cache=cache)
-        t_bake = time.perf_counter() - t0
+    for frame, s, result in sequence.baked_frames([(f, sky.at_frame(f)) for f in frames]):
+        t_bake = result.stats["seconds"]
         if write_vdb:
             vdb.write(result, sequence.frame_path(out / "vdb" / "front_####.vdb", frame))
         picture = renderer.render(from_sky.scene(s, baked=result), settings, width, height)
