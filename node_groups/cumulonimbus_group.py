@@ -6,7 +6,7 @@ wind, billows from completed Worley turbulence and the cirriform corolla; output
 from ..addon.core import bake, cumulonimbus as cb
 from ..addon.core import genres
 from .graph import Graph, new_tree
-from .layer_genre import COMMON_INPUTS, socket_label
+from .layer_genre import COMMON_INPUTS, parameter_inputs, socket_label
 
 GROUP = "Multigenre Cumulonimbus"
 
@@ -39,12 +39,7 @@ def build():
                       description="(noise number * 64 + cell) * 8, as the core numbers")
     centre = g.input("Centre", "VECTOR", (0.0, 0.0, 0.0), description="Axis of the cell at the first frame (m)")
     upper = g.input("Upper Wind", "VECTOR", (0.0, 0.0, 0.0), description="Wind near the tropopause (m/s)")
-    p = {}
-    for spec in genres.parameter_specs("cumulonimbus"):
-        value = defaults[spec.name]
-        p[spec.name] = g.input(socket_label(spec.name), "INT" if spec.integer else "FLOAT",
-                               int(value) if spec.integer else value, spec.min,
-                               spec.max if spec.max != float("inf") else None, spec.doc)
+    p = parameter_inputs(g, "cumulonimbus", defaults)
 
     def stream(s):
         return g.add(stream0, float(s))

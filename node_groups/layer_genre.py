@@ -32,11 +32,14 @@ def socket_label(name):
     return stem.replace("_", " ").title() + unit
 
 
-def _parameter_inputs(g, kind):
+def parameter_inputs(g, kind, values=None):
+    """One group input per parameter of a kind, with the parameter file's bounds and tooltip; defaults from
+    ``values`` (a genre's defaults), else the lower bounds.  Returns the sockets by parameter name."""
     out = {}
     for spec in genres.parameter_specs(kind):
+        value = spec.min if values is None else values[spec.name]
         out[spec.name] = g.input(socket_label(spec.name), "INT" if spec.integer else "FLOAT",
-                                 int(spec.min) if spec.integer else spec.min, spec.min,
+                                 int(value) if spec.integer else value, spec.min,
                                  spec.max if spec.max != float("inf") else None, spec.doc)
     return out
 
@@ -46,7 +49,7 @@ def build_layer_group():
     tree = new_tree(LAYER_GROUP)
     g = Graph(tree, rows=16)
     common = {name: g.input(name, kind, default, description=doc) for name, kind, default, doc in COMMON_INPUTS}
-    p = _parameter_inputs(g, "layer")
+    p = parameter_inputs(g, "layer")
     seed = common["Seed"]
     stream0 = g.mul(common["Genre Number"], 16.0)
 
@@ -122,12 +125,8 @@ def build_genre_group(genre, species, layer_group):
             node.inputs[name].default_value = genres.noise_number(genre, species)
             continue
         g.set(node.inputs[name], g.input(name, kind, default, description=doc))
-    for spec in genres.parameter_specs("layer"):
-        label = socket_label(spec.name)
-        value = defaults[spec.name]
-        sock = g.input(label, "INT" if spec.integer else "FLOAT", int(value) if spec.integer else value, spec.min,
-                       spec.max if spec.max != float("inf") else None, spec.doc)
-        g.set(node.inputs[label], sock)
+    for name, sock in parameter_inputs(g, "layer", defaults).items():
+        g.set(node.inputs[socket_label(name)], sock)
     g.output("Sigma", "FLOAT", node.outputs["Sigma"])
     g.output("Sigma Mu", "FLOAT", node.outputs["Sigma Mu"])
     return tree
