@@ -111,7 +111,7 @@ def set_coverage(node, sky, layer):
         node.inputs["Use Coverage Image"].default_value = False
         return
     d = sky.domain
-    field = coverage_mod.sample(cov, d, sky.seed, layer.number * 16 + 15, frame=sky.current_frame)
+    field = coverage_mod.sample(cov, d, sky.seed, layer.coverage_stream, frame=sky.current_frame)
     nx, ny, _ = d.shape()
     node.inputs["Coverage"].default_value = 1.0
     node.inputs["Use Coverage Image"].default_value = True

@@ -162,7 +162,7 @@ def plan(sky):
     for g in sky.genres:
         if g.params["sigma"] * g.density <= 0.0:
             continue
-        c = coverage_mod.sample(g.coverage, dom, sky.seed, g.number * 16 + 15, warnings,
+        c = coverage_mod.sample(g.coverage, dom, sky.seed, g.coverage_stream, warnings,
                                 frame=sky.current_frame, shift=sky.shift_of(g))
         if c.max() > 0:
             kept.append(g)

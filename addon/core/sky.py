@@ -89,6 +89,11 @@ class GenreLayer:
     def number(self):
         return genre_table.noise_number(self.genre, self.species)
 
+    @property
+    def coverage_stream(self):
+        """The noise stream of a procedural coverage: the last of the 16 streams each genre number owns."""
+        return self.number * 16 + 15
+
 
 @dataclass
 class Sun:
