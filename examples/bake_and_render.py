@@ -27,8 +27,9 @@ def enable_extension():
 
 
 def sun_vector(elevation_deg, azimuth_deg):
-    el, az = math.radians(elevation_deg), math.radians(azimuth_deg)
-    return Vector((math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)))
+    """Towards the sun, as the add-on's sky describes it."""
+    sky = __import__("bl_ext.dev.multigenre_clouds.addon.core.sky", fromlist=["sky"])
+    return Vector(sky.Sun(elevation_deg, azimuth_deg).direction())
 
 
 def setup_render(scene, width, height, samples, camera=None, target=None, engine="CYCLES"):

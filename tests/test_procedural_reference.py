@@ -4,8 +4,8 @@ import copy
 import numpy as np
 import pytest
 
-from addon.core import bake, sky as sky_mod
-from addon.core.render import from_sky, procedural, renderer, volumes
+from addon.core import bake, model as model_mod, sky as sky_mod
+from addon.core.render import from_sky, renderer, volumes
 
 SKY = {"seed": 11, "domain": {"x": [-1200.0, 1200.0], "y": [-1000.0, 1000.0], "z": [0.0, 2600.0], "voxel_size": 40.0},
        "wind": {"velocity": [3.0, 1.0]}, "animation": {"hours_per_frame": 0.01},
@@ -22,17 +22,17 @@ def make_sky(voxel=40.0, frame=3):
 
 def test_the_model_gives_the_bake_at_voxel_centres():
     s = make_sky()
-    model = procedural.pack(bake.plan(s))
+    model = model_mod.of_plan(bake.plan(s))
     sigma, mu = bake.bake(s).dense()
     d = s.domain
     rng = np.random.default_rng(0)
     cloudy = np.argwhere(sigma > 0)
     for i, j, k in cloudy[rng.choice(len(cloudy), 300)]:
         x, y, z = (o + (n + 0.5) * d.voxel_size for o, n in zip(d.origin, (i, j, k)))
-        got_sigma, got_mu = procedural.sample(model, x, y, z)
+        got_sigma, got_mu = model_mod.F(model, x, y, z)
         assert got_sigma == pytest.approx(sigma[i, j, k], rel=1e-5, abs=1e-9)
         assert got_mu == pytest.approx(mu[i, j, k], abs=1e-5)
-    assert procedural.sample(model, d.x[1] + 10.0, 0.0, 1000.0) == (0.0, 0.0)    # nothing outside the domain
+    assert model_mod.F(model, d.x[1] + 10.0, 0.0, 1000.0) == (0.0, 0.0)    # nothing outside the domain
 
 
 def test_grids_converge_to_the_model_between_voxel_centres():
@@ -44,8 +44,8 @@ def test_grids_converge_to_the_model_between_voxel_centres():
         s = make_sky(voxel)
         scene = from_sky.scene(s, procedural=True)
         pk = volumes.pack(scene.volumes)
-        grid = np.array([volumes.sample(pk.sigma, pk.mu, pk.meta, pk.world_to_index, *p)[0] for p in points])
-        model = np.array([procedural.sample(scene.procedural, *p)[0] for p in points])
+        grid = np.array([volumes.sample(pk.clouds, *p)[0] for p in points])
+        model = np.array([model_mod.F(scene.procedural, *p)[0] for p in points])
         assert model.max() > 0
         errors.append(np.abs(grid - model).mean() / model.mean())
     assert errors[0] > 2.0 * errors[1] > 4.0 * errors[2]          # trilinear: about 2.5x per halving here

@@ -139,17 +139,17 @@ def test_transmittance_table_agrees_with_ray_marching():
 
 def test_camera_centre_ray_looks_down_minus_z_of_its_rotation():
     from addon.core.render import integrator as it
-    cam = R.Camera.look_at((0, 0, 0), (0, 10, 0))
-    d = it.camera_ray(cam.vector(101, 51), 101, 51, 50, 25)
+    cam = R.camera_record(R.Camera.look_at((0, 0, 0), (0, 10, 0)), 101, 51)
+    d = it.camera_ray(cam, 101, 51, 50, 25)
     assert d == pytest.approx((0.0, 1.0, 0.0), abs=1e-9)
     # Top-right pixel is to the right (+x) and up (+z) when looking along +y.
-    d = it.camera_ray(cam.vector(101, 51), 101, 51, 100, 50)
+    d = it.camera_ray(cam, 101, 51, 100, 50)
     assert d[0] > 0 and d[2] > 0
 
 
 def test_equirectangular_covers_the_sphere():
     from addon.core.render import integrator as it
-    cam = R.Camera(type="equirectangular").vector(64, 32)
+    cam = R.camera_record(R.Camera(type="equirectangular"), 64, 32)
     dirs = np.array([it.camera_ray(cam, 64, 32, i, j) for j in range(32) for i in range(64)])
     assert np.allclose(np.linalg.norm(dirs, axis=1), 1.0)
     assert dirs[:, 1].min() < -0.99 and dirs[:, 1].max() > 0.99
@@ -225,12 +225,12 @@ def test_height_field_terrain_is_hit_and_lit_by_its_slope():
     from addon.core.render import integrator as it
     # A ridge along x: heights rise towards +y.
     yy = np.linspace(1.0, 0.0, 65)[:, None] * np.ones((65, 65))      # row 0 is the map's top (+y)
-    terrain = R.Terrain(1000.0 * yy, (-5000.0, 5000.0), (-5000.0, 5000.0))
-    tf = terrain.frame()
+    terrain = R.Terrain(source="array", array=1000.0 * yy, extent_x=(-5000.0, 5000.0), extent_y=(-5000.0, 5000.0))
+    ground = R.ground_record(terrain, np.zeros(3), np.zeros(3))
     # Straight down at the middle: hits at the interpolated height, 500 m.
-    t = it.terrain_hit(np.ascontiguousarray(terrain.heights), tf, 0.0, 0.0, 3000.0, 0.0, 0.0, -1.0, 1e6)
+    t = it.terrain_hit(ground, (0.0, 0.0, 3000.0), (0.0, 0.0, -1.0), 1e6)
     assert t == pytest.approx(2500.0, abs=0.01)
-    nx, ny, nz = it.terrain_normal(np.ascontiguousarray(terrain.heights), tf, 0.0, 0.0)
+    nx, ny, nz = it.terrain_normal(ground, 0.0, 0.0)
     assert ny < 0 and nz > 0 and abs(nx) < 1e-9                      # the slope faces -y
     # A sun in the -y half of the sky lights the slope more than one in the +y half.
     camera = R.Camera.look_at((0.0, -6000.0, 2500.0), (0.0, 0.0, 500.0))

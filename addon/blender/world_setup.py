@@ -18,15 +18,15 @@ from bpy.props import BoolProperty
 from mathutils import Vector
 
 from ..core import bundled
-from ..core.render import atmosphere, daylight
+from ..core.render import daylight
+from ..core.sky import SUN_ANGULAR_RADIUS, Sun
 
 SUN_NAME = "Multigenre Sun"
 WORLD_NAME = "Multigenre Sky World"
 
 
 def toward_sun(elevation_deg, azimuth_deg):
-    el, az = math.radians(elevation_deg), math.radians(azimuth_deg)
-    return Vector((math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)))
+    return Vector(Sun(elevation_deg, azimuth_deg).direction())
 
 
 def sun_object(scene, elevation_deg, azimuth_deg, irradiance):
@@ -37,7 +37,7 @@ def sun_object(scene, elevation_deg, azimuth_deg, irradiance):
         scene.collection.objects.link(obj)
     transmitted, colour = daylight.sun_at_ground(elevation_deg, azimuth_deg, 1.0)
     obj.data.energy, obj.data.color = irradiance, (1.0, 1.0, 1.0)
-    obj.data.angle = 2.0 * atmosphere.SUN_ANGULAR_RADIUS
+    obj.data.angle = 2.0 * SUN_ANGULAR_RADIUS
     obj.data.use_nodes = True
     emission = next(n for n in obj.data.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
     emission.inputs["Color"].default_value = (*colour, 1.0)

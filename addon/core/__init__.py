@@ -3,10 +3,14 @@
 Compiled kernels are cached on disk.  The cache folder is keyed by this
 package's import name, because numba's cached code refers to the module by
 name and the same files are imported as ``addon.core`` (command line, tests)
-and as ``bl_ext.<repo>.multigenre_clouds.addon.core`` (inside Blender).
+and as ``bl_ext.<repo>.multigenre_clouds.addon.core`` (inside Blender), and by
+a digest of the core's sources: numba's index pickles the kernels' record
+types, and an index written by another version of a record cannot be read.
 Set MULTIGENRE_CACHE_DIR to move it.
 """
+import hashlib
 import os
+import shutil
 from pathlib import Path
 
 import numba
@@ -20,4 +24,22 @@ def cache_root():
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
 
 
-numba.config.CACHE_DIR = str(cache_root() / ("numba-" + __name__.replace(".", "_")))
+def _sources_digest():
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _kernel_cache():
+    """This version's kernel cache; the folders of other versions of the same package are removed."""
+    prefix = "numba-" + __name__.replace(".", "_") + "-"
+    folder = cache_root() / (prefix + _sources_digest())
+    if cache_root().is_dir():
+        for old in cache_root().glob(prefix + "*"):
+            if old != folder and old.is_dir() and len(old.name) == len(folder.name):
+                shutil.rmtree(old, ignore_errors=True)
+    return folder
+
+
+numba.config.CACHE_DIR = str(_kernel_cache())

@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import coverage as coverage_mod
+from . import cumulonimbus, layer, model, terrain
 from . import genres as genre_table
-from . import layer, terrain
+from .grid import BRICK, of_domain
 
 MODEL_VERSION = "2"          # 2: noise offsets from the Random Value hash (node-group parity)
-BRICK = layer.BRICK
 _BRICK_BYTES = BRICK ** 3 * 4 * 2          # sigma and mu, float32
 _WRITE_FACTOR = 2.5                        # result arrays, VDB trees and the written copy
 
@@ -66,6 +66,11 @@ class BakePlan:
         names = [g.key for g in self.layers]
         return names + ([g.key for g in self.cells.layers] if self.cells is not None else [])
 
+    def layer_genres(self, genres=slice(None)):
+        """The layer genres (all, or a slice of them) as the kernels take them."""
+        return layer.LayerGenres(self.params[genres], self.offsets[genres], self.coverage[genres],
+                                 np.ascontiguousarray(self.shifts[genres], np.float64))
+
 
 @dataclass
 class CumulonimbusCells:
@@ -77,6 +82,12 @@ class CumulonimbusCells:
     shifts: np.ndarray          # (C, 2) metres the wind has carried each cell
     coverage: np.ndarray        # (nx, ny) float32, the entries' coverage combined (max)
     owners: list = field(default_factory=list)  # the key of the entry each cell belongs to
+
+    def record(self, upper_wind):
+        """The cells as the kernels take them."""
+        return cumulonimbus.Cells(self.params, self.centres, self.offsets, self.boxes,
+                                  np.ascontiguousarray(self.shifts, np.float64), self.coverage,
+                                  np.asarray(upper_wind, np.float64))
 
 
 @dataclass
@@ -236,7 +247,6 @@ def _box_bricks(boxes, dom, shape):
 
 
 def _cumulonimbus_cells(sky, storms, zoff, warnings):
-    from . import cumulonimbus
     dom = sky.domain
     rows, centres, offsets, per_cell, shifts, owners = [], [], [], [], [], []
     combined = np.zeros(storms[0][1].shape, np.float32)
@@ -313,31 +323,26 @@ class _Unit:
 
 def _units(p, dense, keyed):
     """The parts to evaluate; with ``keyed`` each carries a hash of its inputs (for a BakeCache), else None."""
-    dom = p.sky.domain
-    nx, ny, nz = p.shape
-    grid = (dom.x[0], dom.y[0], dom.z[0], dom.voxel_size, nx, ny, nz)
+    grid = of_domain(p.sky.domain)
     digest = _digest if keyed else (lambda *inputs: None)
-    common = (grid, dense, digest(p.zoff))
+    common = (tuple(grid), dense, digest(p.zoff))
     units = []
     for gi, g in enumerate(p.layers):
-        sl = slice(gi, gi + 1)
+        genre = p.layer_genres(slice(gi, gi + 1))
 
-        def run(o, sig, smu, sl=sl):
-            ones = np.ones((len(o), 1), bool)
-            layer.evaluate_bricks(o, ones, p.params[sl], p.offsets[sl], p.coverage[sl], p.shifts[sl], p.zoff,
-                                  *grid, sig, smu, not dense)
+        def run(o, sig, smu, genre=genre):
+            layer.evaluate_bricks(o, np.ones((len(o), 1), bool), genre, p.zoff, grid, sig, smu, not dense)
         key = digest("layer", common, p.params[gi], p.offsets[gi], p.coverage[gi], p.shifts[gi])
         units.append(_Unit(g.key, key, p.origins[p.masks[:, gi]], run))
     if p.cells is not None:
-        from . import cumulonimbus
         c = p.cells
-        upper = np.asarray(p.sky.wind.upper_velocity, np.float64)
-        o = p.origins if dense else p.origins[_box_bricks(c.boxes, dom, p.shape)[tuple((p.origins // BRICK).T)]]
+        cells = c.record(p.sky.wind.upper_velocity)
+        o = p.origins if dense else p.origins[_box_bricks(c.boxes, p.sky.domain, p.shape)[tuple((p.origins // BRICK).T)]]
 
         def run(o, sig, smu):
-            cumulonimbus.evaluate_bricks(o, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, p.zoff,
-                                         upper, *grid, sig, smu)
-        key = digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage, upper)
+            cumulonimbus.evaluate_bricks(o, cells, p.zoff, grid, sig, smu)
+        key = digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage,
+                     cells.upper_wind)
         units.append(_Unit(",".join(g.key for g in c.layers), key, o, run))
     return units
 
@@ -425,6 +430,5 @@ def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024,
 
 
 def _finish_mu(sigma, smu):
-    """Turn the accumulated sigma * mu into the sigma-weighted mean mu, in [0, 1] (0 where sigma is 0)."""
-    np.divide(smu, sigma, out=smu, where=sigma > 0)
-    np.clip(smu, 0.0, 1.0, out=smu)
+    """Turn the accumulated sigma * mu into mu, in place (``model.ambient_modulation`` at every voxel)."""
+    model.finish_mu(sigma.reshape(-1), smu.reshape(-1))

@@ -23,14 +23,17 @@ The corolla is a thin cirriform fringe in the anvil layer (top - anvil_thickness
 corolla_factor * r, of density corolla_sigma fading outwards and streaked along the upper wind.
 mu rises linearly from mu_bottom at the base to mu_top at the top.
 """
+from __future__ import annotations
+
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
-from . import genres, noise
+from . import genres, noise, streams
+from .grid import BRICK
 
-BRICK = 8
 MAX_OCTAVES = 8
 N_STREAMS = 5
 STREAM_DX, STREAM_DY, STREAM_DZ, STREAM_BILLOW, STREAM_COROLLA = range(N_STREAMS)
@@ -60,8 +63,20 @@ def check(params):
                          f"({p['top_m'] - p['base_m']:g})")
 
 
-def offsets_for(seed, number, cell):
-    return np.stack([noise.octave_offsets(seed, (number * 64 + cell) * 8 + s, MAX_OCTAVES) for s in range(N_STREAMS)])
+class Cells(NamedTuple):
+    """The cumulonimbus cells of a sky as the kernels take them, one row per cell."""
+    params: np.ndarray      # (C, P) in the order of cumulonimbus_parameters.toml
+    centres: np.ndarray     # (C, 2) world x, y of each cell's axis
+    offsets: np.ndarray     # (C, N_STREAMS, MAX_OCTAVES, 3) noise offsets
+    boxes: np.ndarray       # (C, 6) world bounds (x0, x1, y0, y1, z0, z1), for culling
+    shifts: np.ndarray      # (C, 2) metres the wind has carried each cell (its noise moves with it)
+    coverage: np.ndarray    # (nx, ny) float32, C_cb at the voxel columns (the entries' maximum)
+    upper_wind: np.ndarray  # (2,) m/s near the tropopause: pushes the anvils
+
+
+def offsets_for(seed: int, number: int, cell: int) -> np.ndarray:
+    return np.stack([noise.octave_offsets(seed, streams.cell_stream(number, cell, s), MAX_OCTAVES)
+                     for s in range(N_STREAMS)])
 
 
 @njit(cache=True)
@@ -137,26 +152,32 @@ def cell_density(x, y, z, cx, cy, ux, uy, prm, off):
     return sigma, mu
 
 
-@njit(parallel=True, cache=True)
-def evaluate_bricks(origins, params, centres, offsets, boxes, shifts, coverage, zoff, upper_wind, x0, y0, z0, h,
-                    nx, ny, nz, out_sigma, out_smu):
-    """Add the cells' sigma and sigma * mu into bricks (B, 8, 8, 8).
+@njit(cache=True)
+def term(x, y, z, cov, cells, c):
+    """Cell c's part of F_cb at p (z already terrain-corrected): (sigma, sigma * mu), with coverage cov."""
+    sx, sy = cells.shifts[c, 0], cells.shifts[c, 1]
+    s, mu = cell_density(x, y, z, cells.centres[c, 0] - sx, cells.centres[c, 1] - sy, cells.upper_wind[0],
+                         cells.upper_wind[1], cells.params[c], cells.offsets[c])
+    if s > 0.0:
+        return cov * s, cov * s * mu
+    return 0.0, 0.0
 
-    params (C, P), centres (C, 2) in world space, offsets (C, streams, octaves, 3), boxes (C, 6)
-    world bounds (x0, x1, y0, y1, z0, z1) of each cell; shifts (C, 2) how far the wind has carried
-    each cell (its noise moves with it); coverage and zoff (nx, ny)."""
-    ux, uy = upper_wind[0], upper_wind[1]
+
+@njit(parallel=True, cache=True)
+def evaluate_bricks(origins, cells, zoff, grid, out_sigma, out_smu):
+    """Add the cells' sigma and sigma * mu into bricks (B, 8, 8, 8): ``cells`` a Cells, zoff (nx, ny) the
+    filtered terrain, ``grid`` a VoxelGrid."""
+    x0, y0, z0, h, nx, ny, nz = grid
     for b in prange(origins.shape[0]):
         ox, oy, oz = origins[b, 0], origins[b, 1], origins[b, 2]
         bx0, by0, bz0 = x0 + ox * h, y0 + oy * h, z0 + oz * h
         bx1, by1, bz1 = bx0 + BRICK * h, by0 + BRICK * h, bz0 + BRICK * h
-        for c in range(params.shape[0]):
-            box = boxes[c]
+        for c in range(cells.params.shape[0]):
+            box = cells.boxes[c]
             if bx1 < box[0] or bx0 > box[1] or by1 < box[2] or by0 > box[3] or bz1 < box[4] or bz0 > box[5]:
                 continue
-            prm = params[c]
-            sx, sy = shifts[c, 0], shifts[c, 1]
-            cx, cy = centres[c, 0] - sx, centres[c, 1] - sy
+            sx, sy = cells.shifts[c, 0], cells.shifts[c, 1]
+            lift_per_m = cells.params[c, TERRAIN_FOLLOW]
             for i in range(BRICK):
                 ix = ox + i
                 if ix >= nx:
@@ -166,20 +187,18 @@ def evaluate_bricks(origins, params, centres, offsets, boxes, shifts, coverage, 
                     iy = oy + j
                     if iy >= ny:
                         break
-                    cov = coverage[ix, iy]
+                    cov = cells.coverage[ix, iy]
                     if cov <= 0.0:
                         continue
                     y = y0 + (iy + 0.5) * h - sy
-                    lift = prm[TERRAIN_FOLLOW] * zoff[ix, iy]
+                    lift = lift_per_m * zoff[ix, iy]
                     for k in range(BRICK):
                         iz = oz + k
                         if iz >= nz:
                             break
-                        z = z0 + (iz + 0.5) * h - lift
-                        s, mu = cell_density(x, y, z, cx, cy, ux, uy, prm, offsets[c])
-                        if s > 0.0:
-                            out_sigma[b, i, j, k] += cov * s
-                            out_smu[b, i, j, k] += cov * s * mu
+                        s, s_mu = term(x, y, z0 + (iz + 0.5) * h - lift, cov, cells, c)
+                        out_sigma[b, i, j, k] += s
+                        out_smu[b, i, j, k] += s_mu
 
 
 def cell_boxes(params_list, centres, upper_wind, zoff_range):

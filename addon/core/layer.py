@@ -22,12 +22,16 @@ them with lacunarity 2 and gain 0.5; T_Worley is the completed-Worley
 turbulence with lacunarity 3 and persistence 0.33 (paper, Figure 3).  Genres
 are summed in a fixed order, and mu is the sigma-weighted mean of theirs.
 """
+from __future__ import annotations
+
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
-from . import genres, noise
+from . import genres, noise, streams
+from .grid import BRICK
 
-BRICK = 8
 MAX_OCTAVES = 8
 N_STREAMS = 6
 (STREAM_BASE, STREAM_TOP, STREAM_SHAPE_PERLIN, STREAM_SHAPE_WORLEY,
@@ -49,9 +53,18 @@ SHAPE_CONTRAST = 2.0
 LACUNARITY_WORLEY, PERSISTENCE_WORLEY = 3.0, 0.33
 
 
-def offsets_for(seed, genre_number):
+class LayerGenres(NamedTuple):
+    """The layer genres of a sky as the kernels take them, one row per genre."""
+    params: np.ndarray      # (G, P) in the order of layer_parameters.toml
+    offsets: np.ndarray     # (G, N_STREAMS, MAX_OCTAVES, 3) noise offsets
+    coverage: np.ndarray    # (G, nx, ny) float32, C_t at the voxel columns
+    shifts: np.ndarray      # (G, 2) metres the wind has carried each genre (its noise moves with its clouds)
+
+
+def offsets_for(seed: int, genre_number: int) -> np.ndarray:
     """Per-stream, per-octave noise offsets of one genre: shape (N_STREAMS, MAX_OCTAVES, 3)."""
-    return np.stack([noise.octave_offsets(seed, genre_number * 16 + s, MAX_OCTAVES) for s in range(N_STREAMS)])
+    return np.stack([noise.octave_offsets(seed, streams.layer_stream(genre_number, s), MAX_OCTAVES)
+                     for s in range(N_STREAMS)])
 
 
 @njit(inline="always", cache=True)
@@ -116,19 +129,26 @@ def density(x, y, z, h, prm, off):
     return min(1.0, max(0.0, s - erosion))
 
 
+@njit(cache=True)
+def term(x, y, z, h, c, prm, off):
+    """This genre's term of equation 1 at p: (C_t F_t, C_t F_t mu), sigma and sigma * mu, given the coverage c
+    and the relative height h in the layer (``column_bounds``)."""
+    d = density(x, y, z, h, prm, off)
+    if d > 0.0 and c > 0.0:
+        s = c * prm[SIGMA] * d
+        return s, s * (prm[MU_BOTTOM] + (prm[MU_TOP] - prm[MU_BOTTOM]) * h)
+    return 0.0, 0.0
+
+
 @njit(parallel=True, cache=True)
-def evaluate_bricks(origins, masks, params, offsets, coverage, shifts, zoff, x0, y0, z0, h, nx, ny, nz,
-                    out_sigma, out_smu, skip_columns=True):
+def evaluate_bricks(origins, masks, layers, zoff, grid, out_sigma, out_smu, skip_columns=True):
     """Add sigma and sigma * mu of the layer genres into bricks of 8^3 voxels (B, 8, 8, 8).
 
-    origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which
-    genres to evaluate in each brick; params (G, P); offsets (G, streams,
-    octaves, 3); coverage (G, nx, ny); shifts (G, 2) how far the wind has
-    carried each genre's noise (its clouds move, the terrain does not);
-    zoff (nx, ny) filtered terrain elevation.  Voxel (i, j, k) has its centre
-    at (x0 + (i + 0.5) h, ...).  Voxels outside the domain stay 0.  With
-    ``skip_columns`` off, every voxel is evaluated (the dense reference)."""
-    n_genres = params.shape[0]
+    origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which genres to evaluate in each
+    brick; ``layers`` a LayerGenres; zoff (nx, ny) filtered terrain elevation; ``grid`` a VoxelGrid.  Voxels
+    outside the domain stay 0.  With ``skip_columns`` off, every voxel is evaluated (the dense reference)."""
+    x0, y0, z0, h, nx, ny, nz = grid
+    n_genres = layers.params.shape[0]
     for b in prange(origins.shape[0]):
         sig = out_sigma[b]
         smu = out_smu[b]
@@ -138,21 +158,21 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, shifts, zoff, x0,
         for g in range(n_genres):
             if not masks[b, g]:
                 continue
-            prm = params[g]
-            off = offsets[g]
+            prm = layers.params[g]
+            off = layers.offsets[g]
             for i in range(BRICK):
                 ix = ox + i
                 if ix >= nx:
                     break
-                x = x0 + (ix + 0.5) * h - shifts[g, 0]
+                x = x0 + (ix + 0.5) * h - layers.shifts[g, 0]
                 for j in range(BRICK):
                     iy = oy + j
                     if iy >= ny:
                         break
-                    c = coverage[g, ix, iy]
+                    c = layers.coverage[g, ix, iy]
                     if skip_columns and c <= 0.0:
                         continue
-                    y = y0 + (iy + 0.5) * h - shifts[g, 1]
+                    y = y0 + (iy + 0.5) * h - layers.shifts[g, 1]
                     base, thickness = column_bounds(x, y, zoff[ix, iy], prm, off)
                     if skip_columns and (base > z_hi or base + thickness < z_lo):
                         continue
@@ -161,9 +181,6 @@ def evaluate_bricks(origins, masks, params, offsets, coverage, shifts, zoff, x0,
                         if iz >= nz:
                             break
                         z = z0 + (iz + 0.5) * h
-                        rel = (z - base) / thickness
-                        d = density(x, y, z, rel, prm, off)
-                        if d > 0.0 and c > 0.0:
-                            s = c * prm[SIGMA] * d
-                            sig[i, j, k] += s
-                            smu[i, j, k] += s * (prm[MU_BOTTOM] + (prm[MU_TOP] - prm[MU_BOTTOM]) * rel)
+                        s, s_mu = term(x, y, z, (z - base) / thickness, c, prm, off)
+                        sig[i, j, k] += s
+                        smu[i, j, k] += s_mu

@@ -6,13 +6,23 @@ a message that names the field and says what is allowed.  The dataclasses are
 the object model that the bake, the command line and the Blender properties
 share.
 """
+from __future__ import annotations
+
 import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from . import genres as genre_table
+from . import streams
+
+# The phase functions a sky file may name (render.phase implements them).
+PHASE_FUNCTIONS = ("isotropic", "henyey_greenstein", "two_lobe_hg", "cornette_shanks", "jendersie_deon", "mie",
+                   "rayleigh")
+SUN_ANGULAR_RADIUS = 0.004675       # rad, the sun disc's angular radius (Bruneton 2017)
 
 
 class SkyFileError(ValueError):
@@ -91,15 +101,30 @@ class GenreLayer:
 
     @property
     def coverage_stream(self):
-        """The noise stream of a procedural coverage: the last of the 16 streams each genre number owns."""
-        return self.number * 16 + 15
+        """The noise stream of this genre's procedural coverage."""
+        return streams.coverage_stream(self.number)
 
 
 @dataclass
 class Sun:
+    """The sun: parallel rays from a direction given by elevation and azimuth."""
     elevation_deg: float = 35.0
     azimuth_deg: float = 135.0      # clockwise from +y (north) towards +x (east)
     irradiance: float = 1.0         # W/m^2 at the top of the atmosphere, relative; Blender Sun strength
+    color: tuple = (1.0, 1.0, 1.0)
+    angular_radius: float = SUN_ANGULAR_RADIUS
+
+    def direction(self) -> np.ndarray:
+        """Unit vector towards the sun (x east, y north, z up)."""
+        el, az = math.radians(self.elevation_deg), math.radians(self.azimuth_deg)
+        return np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
+
+    @classmethod
+    def from_direction(cls, direction, **kw) -> Sun:
+        """The sun in a direction (any length); the inverse of ``direction``."""
+        d = np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        return cls(math.degrees(math.asin(max(-1.0, min(1.0, d[2])))), math.degrees(math.atan2(d[0], d[1])), **kw)
 
 
 @dataclass
@@ -134,19 +159,85 @@ class Terrain:
     array: object = None            # array: 2-D heights in metres, rows top (+y) to bottom
     height_range: tuple = (0.0, 1000.0)   # metres for image values 0 and 1
     filter_radius_m: float = 5000.0
+    extent_x: tuple = None          # metres from the first to the last column's centre; None: the domain's
+    extent_y: tuple = None          # ... from the last to the first row's
+
+    def height_map(self) -> np.ndarray:
+        """The heights in metres, rows top (+y) to bottom; None without a terrain."""
+        if self.source == "none":
+            return None
+        if self.source == "array":
+            heights = np.asarray(self.array, np.float64)
+            label = "terrain height map"
+        else:
+            from . import maps
+            lo, hi = self.height_range
+            heights = lo + (hi - lo) * maps.read_image(self.image)
+            label = f"terrain image {self.image}"
+        if heights.ndim != 2 or heights.size == 0 or not np.isfinite(heights).all():
+            raise ValueError(f"{label} must be a finite, non-empty 2-D map")
+        return heights
+
+
+def euler_xyz(degrees) -> np.ndarray:
+    """Blender's XYZ Euler rotation (degrees) as a 3x3 matrix."""
+    x, y, z = (math.radians(a) for a in degrees)
+    rx = np.array([[1, 0, 0], [0, math.cos(x), -math.sin(x)], [0, math.sin(x), math.cos(x)]])
+    ry = np.array([[math.cos(y), 0, math.sin(y)], [0, 1, 0], [-math.sin(y), 0, math.cos(y)]])
+    rz = np.array([[math.cos(z), -math.sin(z), 0], [math.sin(z), math.cos(z), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def look_at_rotation(position, target) -> np.ndarray:
+    """The world-from-camera rotation of a camera at ``position`` looking at ``target``, z up."""
+    forward = np.asarray(target, float) - np.asarray(position, float)
+    forward /= np.linalg.norm(forward)
+    up = np.array([0.0, 0.0, 1.0])
+    if abs(forward @ up) > 0.999:
+        up = np.array([0.0, 1.0, 0.0])
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    return np.stack([right, np.cross(right, forward), -forward], axis=1)
 
 
 @dataclass
-class CameraSpec:
+class Camera:
+    """A camera as the sky file gives it and the renderer takes it; it looks down its own -z axis.
+
+    Its orientation is a ``rotation`` matrix (world from camera), or Blender's XYZ Euler ``rotation_deg``, or a
+    ``target`` to look at.  ``position`` None is a sky's default, south of the domain (``for_domain``)."""
     type: str = "perspective"            # perspective | equirectangular
-    position: tuple = None               # metres; default: south of the domain, looking north
-    target: tuple = None                 # a point to look at ...
-    rotation_deg: tuple = None           # ... or Blender's XYZ Euler rotation
+    position: tuple = None               # metres
+    target: tuple = None
+    rotation_deg: tuple = None
+    rotation: object = None              # (3, 3) world from camera
     focal_mm: float = 24.0
     sensor_mm: float = 36.0
-    sensor_fit: str = "AUTO"
+    sensor_fit: str = "AUTO"             # AUTO | HORIZONTAL | VERTICAL
     shift: tuple = (0.0, 0.0)
-    clip: tuple = (0.0, 1.0e7)
+    clip: tuple = (0.0, 1.0e7)           # metres
+
+    @classmethod
+    def look_at(cls, position, target, **kw) -> Camera:
+        return cls(position=tuple(map(float, position)), target=tuple(map(float, target)), **kw)
+
+    def world_rotation(self) -> np.ndarray:
+        if self.rotation is not None:
+            return np.asarray(self.rotation, float)
+        if self.rotation_deg is not None:
+            return euler_xyz(self.rotation_deg)
+        if self.target is not None:
+            return look_at_rotation(self.position or (0.0, 0.0, 0.0), self.target)
+        return np.eye(3)
+
+    def for_domain(self, domain) -> Camera:
+        """This camera with a sky's defaults filled in: south of the domain, looking at its middle."""
+        d = domain
+        position = self.position or ((d.x[0] + d.x[1]) / 2, d.y[0] - 0.45 * (d.y[1] - d.y[0]), 300.0)
+        target = self.target
+        if self.rotation is None and self.rotation_deg is None and target is None:
+            target = ((d.x[0] + d.x[1]) / 2, (d.y[0] + d.y[1]) / 2, d.z[0] + 0.3 * (d.z[1] - d.z[0]))
+        return dataclasses.replace(self, position=tuple(map(float, position)), target=target)
 
 
 @dataclass
@@ -180,7 +271,7 @@ class Sky:
     wind: Wind = field(default_factory=Wind)
     terrain: Terrain = field(default_factory=Terrain)
     memory_budget_gb: float = 8.0
-    camera: CameraSpec = field(default_factory=CameraSpec)
+    camera: Camera = field(default_factory=Camera)
     render: RenderSpec = field(default_factory=RenderSpec)
     volumes: list = field(default_factory=list)     # VolumeRef: existing .vdb files rendered with the sky
     source: Path = None             # the file it came from, if any
@@ -358,7 +449,7 @@ def from_dict(data, base_dir=Path(".")):
 
 
 def _camera(t):
-    c = CameraSpec(
+    c = Camera(
         type=t.string("type", "perspective", ("perspective", "equirectangular")),
         position=t.triple("position", None, -1e7, 1e7),
         target=t.triple("target", None, -1e7, 1e7),
@@ -378,11 +469,10 @@ def _camera(t):
 
 
 def _render(t):
-    from .render import phase
     r = RenderSpec(
         mode=t.string("mode", "full", ("full", "simplified")),
         quality=t.string("quality", "default", ("draft", "default", "high", "reference")),
-        phase=t.string("phase", "jendersie_deon", tuple(phase.KIND_NAMES)),
+        phase=t.string("phase", "jendersie_deon", PHASE_FUNCTIONS),
         droplet_diameter_um=t.number("droplet_diameter_um", 20.0, 5.0, 50.0),
         g=t.number("g", 0.85, -0.999, 0.999),
         atmosphere=t.boolean("atmosphere", True),

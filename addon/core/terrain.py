@@ -10,16 +10,8 @@ def filtered_elevation(terrain, domain):
     The filter is a Gaussian whose standard deviation is ``filter_radius_m``,
     so clouds follow the terrain's general contour, not its detail."""
     nx, ny, _ = domain.shape()
-    if terrain.source == "none":
+    heights = terrain.height_map()
+    if heights is None:
         return np.zeros((nx, ny))
-    if terrain.source == "array":
-        heights = np.asarray(terrain.array, np.float64)
-        label = "terrain height map"
-    else:
-        lo, hi = terrain.height_range
-        heights = lo + (hi - lo) * maps.read_image(terrain.image)
-        label = f"terrain image {terrain.image}"
-    if heights.ndim != 2 or heights.size == 0 or not np.isfinite(heights).all():
-        raise ValueError(f"{label} must be a finite, non-empty 2-D map")
     heights = maps.sample_over_domain(heights, domain)
     return maps.gaussian_filter(heights, terrain.filter_radius_m / domain.voxel_size)

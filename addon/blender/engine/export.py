@@ -1,10 +1,10 @@
 """The Blender scene as a render scene: camera, Sun light, Volume objects, all in metres."""
-import math
 import os
 import tempfile
 
 import numpy as np
 
+from ...core import sky as sky_mod
 from ...core.render import phase as ph
 from ...core.render import renderer as R
 from ...core.render import volumes as vol
@@ -29,9 +29,9 @@ def camera(scene, obj, width, height):
         raise ValueError(f"camera '{obj.name}': only perspective and equirectangular panoramic cameras are supported")
     fit = data.sensor_fit
     sensor = data.sensor_height if fit == "VERTICAL" else data.sensor_width
-    return R.Camera(position=tuple(m[:3, 3] * s), rotation=rotation, type=kind, focal_mm=data.lens,
-                    sensor_mm=sensor, sensor_fit=fit, shift=(data.shift_x, data.shift_y),
-                    clip_start=data.clip_start * s, clip_end=data.clip_end * s)
+    return sky_mod.Camera(position=tuple(m[:3, 3] * s), rotation=rotation, type=kind, focal_mm=data.lens,
+                          sensor_mm=sensor, sensor_fit=fit, shift=(data.shift_x, data.shift_y),
+                          clip=(data.clip_start * s, data.clip_end * s))
 
 
 def sun(depsgraph):
@@ -39,13 +39,10 @@ def sun(depsgraph):
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type == "LIGHT" and obj.data.type == "SUN":
-            d = np.array(inst.matrix_world.to_3x3().col[2])
-            d /= np.linalg.norm(d)
-            elevation = math.degrees(math.asin(max(-1.0, min(1.0, d[2]))))
-            azimuth = math.degrees(math.atan2(d[0], d[1]))
-            return R.Sun(elevation, azimuth, irradiance=obj.data.energy, color=tuple(obj.data.color),
-                         angular_radius=max(obj.data.angle / 2.0, 1e-4))
-    return R.Sun(35.0, 135.0, irradiance=1.0)
+            return sky_mod.Sun.from_direction(inst.matrix_world.to_3x3().col[2], irradiance=obj.data.energy,
+                                              color=tuple(obj.data.color),
+                                              angular_radius=max(obj.data.angle / 2.0, 1e-4))
+    return sky_mod.Sun(35.0, 135.0, irradiance=1.0)
 
 
 def volumes(scene, depsgraph):
@@ -92,7 +89,6 @@ def terrain(scene, depsgraph):
     settings = scene.multigenre_sky
     if settings.terrain_object is None:
         return None
-    from ...core import sky as sky_mod
     from .. import sky_bridge
     domain = sky_mod.Domain(x=tuple(settings.x_range), y=tuple(settings.y_range), z=tuple(settings.z_range),
                             voxel_size=settings.voxel_size)
@@ -100,7 +96,8 @@ def terrain(scene, depsgraph):
     # terrain_heights samples cell centres: the height field's nodes are half a cell inside the domain.
     hx = (domain.x[1] - domain.x[0]) / heights.shape[1] / 2
     hy = (domain.y[1] - domain.y[0]) / heights.shape[0] / 2
-    return R.Terrain(heights, (domain.x[0] + hx, domain.x[1] - hx), (domain.y[0] + hy, domain.y[1] - hy))
+    return sky_mod.Terrain(source="array", array=heights, extent_x=(domain.x[0] + hx, domain.x[1] - hx),
+                           extent_y=(domain.y[0] + hy, domain.y[1] - hy))
 
 
 def render_scene(scene, depsgraph, width, height):

@@ -3,6 +3,7 @@
 Everything but the last few lines of ``draw`` runs without a GPU and is tested headless."""
 import numpy as np
 
+from ...core import sky as sky_mod
 from ...core.render import renderer as R
 from . import export
 
@@ -14,8 +15,9 @@ def view_camera(context, width, height, metres_per_unit):
     rv3d = context.region_data
     m = np.array(rv3d.view_matrix.inverted())
     lens = context.space_data.lens
-    return R.Camera(position=tuple(m[:3, 3] * metres_per_unit), rotation=m[:3, :3] / np.linalg.norm(m[:3, :3], axis=0),
-                    focal_mm=lens, sensor_mm=72.0, clip_end=context.space_data.clip_end * metres_per_unit)
+    return sky_mod.Camera(position=tuple(m[:3, 3] * metres_per_unit),
+                          rotation=m[:3, :3] / np.linalg.norm(m[:3, :3], axis=0), focal_mm=lens, sensor_mm=72.0,
+                          clip=(0.0, context.space_data.clip_end * metres_per_unit))
 
 
 class Session:

@@ -9,6 +9,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .. import interpolate
+
 R_GROUND = 6360.0e3
 R_TOP = 6460.0e3
 RAYLEIGH_SCATTERING = np.array([5.802e-6, 13.558e-6, 33.1e-6])     # 1/m at sea level
@@ -19,7 +21,6 @@ MIE_HEIGHT = 1200.0
 MIE_G = 0.8                                                         # Cornette-Shanks
 OZONE_ABSORPTION = np.array([0.650e-6, 1.881e-6, 0.085e-6])        # 1/m at the peak
 OZONE_CENTRE, OZONE_HALF_WIDTH = 25000.0, 15000.0
-SUN_ANGULAR_RADIUS = 0.004675                                       # rad (Bruneton 2017)
 
 LUT_HEIGHTS, LUT_ANGLES = 128, 256
 
@@ -50,16 +51,29 @@ def ray_sphere(ox, oy, oz, dx, dy, dz, radius):
 
 
 @njit(cache=True)
-def coefficients(h, out_scat_r, out_ext):
-    """Rayleigh scattering (RGB), Mie scattering (scalar) at height h; extinction RGB into out_ext."""
+def air_at(h):
+    """The air at height h: Rayleigh scattering (RGB), Mie scattering, extinction (RGB), in 1/m."""
     h = max(h, 0.0)
     dr = math.exp(-h / RAYLEIGH_HEIGHT)
     dm = math.exp(-h / MIE_HEIGHT)
     do = max(0.0, 1.0 - abs(h - OZONE_CENTRE) / OZONE_HALF_WIDTH)
+    r = RAYLEIGH_SCATTERING
+    rayleigh = (r[0] * dr, r[1] * dr, r[2] * dr)
+    mie_ext = MIE_EXTINCTION * dm
+    o = OZONE_ABSORPTION
+    extinction = (rayleigh[0] + mie_ext + o[0] * do, rayleigh[1] + mie_ext + o[1] * do,
+                  rayleigh[2] + mie_ext + o[2] * do)
+    return rayleigh, MIE_SCATTERING * dm, extinction
+
+
+@njit(cache=True)
+def coefficients(h, out_scat_r, out_ext):
+    """``air_at`` into arrays: Rayleigh scattering into out_scat_r, extinction into out_ext; returns Mie."""
+    rayleigh, mie, extinction = air_at(h)
     for c in range(3):
-        out_scat_r[c] = RAYLEIGH_SCATTERING[c] * dr
-        out_ext[c] = out_scat_r[c] + MIE_EXTINCTION * dm + OZONE_ABSORPTION[c] * do
-    return MIE_SCATTERING * dm
+        out_scat_r[c] = rayleigh[c]
+        out_ext[c] = extinction[c]
+    return mie
 
 
 @njit(cache=True)
@@ -121,15 +135,20 @@ def _build_lut(steps):
 
 
 @njit(cache=True)
-def lut_transmittance(lut, x, y, z, sx, sy, sz, out):
-    """Sun transmittance at p from the table: height and the cosine between the local vertical and the sun."""
+def sun_transmittance(lut, x, y, z, sx, sy, sz):
+    """Sun transmittance (RGB) at p from the table: height and the cosine between the local vertical and the
+    sun."""
     zc = z + R_GROUND
     r = math.sqrt(x * x + y * y + zc * zc)
     mu = (x * sx + y * sy + zc * sz) / r
     u, v = _lut_coords(r - R_GROUND, mu)
-    i0 = min(int(u), LUT_HEIGHTS - 2)
-    j0 = min(int(v), LUT_ANGLES - 2)
-    fu, fv = u - i0, v - j0
+    return (interpolate.bilinear(lut[:, :, 0], u, v), interpolate.bilinear(lut[:, :, 1], u, v),
+            interpolate.bilinear(lut[:, :, 2], u, v))
+
+
+@njit(cache=True)
+def lut_transmittance(lut, x, y, z, sx, sy, sz, out):
+    """``sun_transmittance`` into an array."""
+    t = sun_transmittance(lut, x, y, z, sx, sy, sz)
     for c in range(3):
-        out[c] = ((lut[i0, j0, c] * (1 - fv) + lut[i0, j0 + 1, c] * fv) * (1 - fu)
-                  + (lut[i0 + 1, j0, c] * (1 - fv) + lut[i0 + 1, j0 + 1, c] * fv) * fu)
+        out[c] = t[c]

@@ -6,13 +6,14 @@ output for a camera looking at the zenith (to scale another sky model to the sam
 """
 import numpy as np
 
+from ..sky import Camera, Sun
 from . import atmosphere as atm
 from . import renderer as R
 
 
 def sun_at_ground(elevation_deg, azimuth_deg, irradiance=1.0, altitude_m=1.0):
     """(strength, rgb colour with max 1) of the sun after the atmosphere, seen from ``altitude_m``."""
-    d = R.Sun(elevation_deg, azimuth_deg).vector()
+    d = Sun(elevation_deg, azimuth_deg).direction()
     t = np.empty(3)
     atm.transmittance_to_space(0.0, 0.0, altitude_m, d[0], d[1], d[2], 500, t)
     peak = t.max()
@@ -23,7 +24,7 @@ def sun_at_ground(elevation_deg, azimuth_deg, irradiance=1.0, altitude_m=1.0):
 
 def zenith_radiance(elevation_deg, azimuth_deg, irradiance=1.0, quality="default"):
     """Linear RGB radiance of the clear sky straight up, as the renderer draws it."""
-    camera = R.Camera.look_at((0.0, 0.0, 1.0), (0.0, 1e-3, 1000.0), focal_mm=500.0)
-    scene = R.RenderScene(camera, R.Sun(elevation_deg, azimuth_deg, irradiance), [], None)
+    camera = Camera.look_at((0.0, 0.0, 1.0), (0.0, 1e-3, 1000.0), focal_mm=500.0)
+    scene = R.RenderScene(camera, Sun(elevation_deg, azimuth_deg, irradiance), [], None)
     out = R.render(scene, R.RenderSettings(quality=quality), 4, 4)
     return out.rgb.reshape(-1, 3).mean(axis=0)

@@ -1,5 +1,12 @@
 """Phase functions, each normalised over the sphere (2 pi * integral over cos(theta) in [-1, 1] = 1).
 
+The paper's own cloud phase function is not here.  The paper uses "an analytic approximation proposed by
+Kokhanovsky" (Optical properties of terrestrial clouds, Earth-Science Reviews 64, 2004), normalised, and gives
+neither its formula nor its coefficients; we could not obtain the form from any reachable source or public code,
+and inventing coefficients would pass an unknown function off as the paper's.  What replaces it serves the same
+purpose (an analytic cloud-droplet phase function, no tabulation tool needed): the fit below, whose error against
+exact Lorenz-Mie is measured and published (README, "Cloud phase function").
+
 The cloud default is the analytic Mie approximation of Jendersie and d'Eon (SIGGRAPH 2023 Talks, "An Approximate
 Mie Scattering Function for Fog and Cloud Rendering"): a blend of Henyey-Greenstein and Draine lobes whose
 parameters are fitted functions of the droplet diameter d (5-50 um).  Henyey-Greenstein, a two-lobe HG and
@@ -13,14 +20,14 @@ import numpy as np
 from numba import njit
 
 from .. import cache_root
+from ..sky import PHASE_FUNCTIONS
 
 INV_4PI = 1.0 / (4.0 * math.pi)
 
 # Kinds, as the kernels know them.
 ISOTROPIC, HENYEY_GREENSTEIN, TWO_LOBE_HG, CORNETTE_SHANKS, JENDERSIE_DEON, TABULATED, RAYLEIGH = range(7)
-KIND_NAMES = {"isotropic": ISOTROPIC, "henyey_greenstein": HENYEY_GREENSTEIN, "two_lobe_hg": TWO_LOBE_HG,
-              "cornette_shanks": CORNETTE_SHANKS, "jendersie_deon": JENDERSIE_DEON, "mie": TABULATED,
-              "rayleigh": RAYLEIGH}
+KIND_NAMES = dict(zip(PHASE_FUNCTIONS, (ISOTROPIC, HENYEY_GREENSTEIN, TWO_LOBE_HG, CORNETTE_SHANKS, JENDERSIE_DEON,
+                                        TABULATED, RAYLEIGH)))
 
 
 @njit(cache=True)

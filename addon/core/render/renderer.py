@@ -2,6 +2,8 @@
 
 Everything is in double precision and in the model's frame (metres, z up from sea level).
 """
+from __future__ import annotations
+
 import functools
 import math
 import time
@@ -10,11 +12,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..genres import DATA_DIR
+from .. import model as model_mod
+from ..grid import BRICK
+from ..sky import Camera, Sun, Terrain
 from . import atmosphere as atm
 from . import integrator as it
 from . import phase as ph
+from . import records
 from . import volumes as vol
-from ..genres import DATA_DIR
+
+__all__ = ["Camera", "Sun", "Terrain", "RenderSettings", "RenderScene", "RenderOutput", "render"]
 
 MODES = ("full", "simplified")
 MAX_SHADOW_COARSENING = 2.0
@@ -24,66 +32,6 @@ MAX_SHADOW_COARSENING = 2.0
 def quality_presets():
     with open(DATA_DIR / "quality.toml", "rb") as f:
         return tomllib.load(f)
-
-
-@dataclass
-class Camera:
-    position: tuple = (0.0, 0.0, 2.0)
-    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))   # world from camera; camera looks down -z
-    type: str = "perspective"                                         # perspective | equirectangular
-    focal_mm: float = 35.0
-    sensor_mm: float = 36.0
-    sensor_fit: str = "AUTO"                                          # AUTO | HORIZONTAL | VERTICAL
-    shift: tuple = (0.0, 0.0)
-    clip_start: float = 0.0
-    clip_end: float = 1.0e7
-
-    @classmethod
-    def look_at(cls, position, target, **kw):
-        forward = np.asarray(target, float) - np.asarray(position, float)
-        forward /= np.linalg.norm(forward)
-        up = np.array([0.0, 0.0, 1.0])
-        if abs(forward @ up) > 0.999:
-            up = np.array([0.0, 1.0, 0.0])
-        right = np.cross(forward, up)
-        right /= np.linalg.norm(right)
-        true_up = np.cross(right, forward)
-        return cls(position=tuple(map(float, position)), rotation=np.stack([right, true_up, -forward], axis=1), **kw)
-
-    def vector(self, width, height):
-        if self.type not in ("perspective", "equirectangular"):
-            raise ValueError(f"camera type must be 'perspective' or 'equirectangular', got {self.type!r}")
-        if not self.focal_mm > 0 or not self.sensor_mm > 0:
-            raise ValueError("camera focal length and sensor size must be above 0")
-        fit = self.sensor_fit
-        if fit == "AUTO":
-            fit = "HORIZONTAL" if width >= height else "VERTICAL"
-        v = np.zeros(it.N_CAMERA)
-        v[it.C_POS:it.C_POS + 3] = self.position
-        v[it.C_ROT:it.C_ROT + 9] = np.asarray(self.rotation, float).ravel()
-        v[it.C_TYPE] = it.EQUIRECTANGULAR if self.type == "equirectangular" else it.PERSPECTIVE
-        v[it.C_SCALE] = self.sensor_mm / self.focal_mm
-        v[it.C_SHIFT_X], v[it.C_SHIFT_Y] = self.shift
-        v[it.C_FIT] = 0 if fit == "HORIZONTAL" else 1
-        v[it.C_CLIP_START], v[it.C_CLIP_END] = self.clip_start, self.clip_end
-        return v
-
-
-@dataclass
-class Sun:
-    elevation_deg: float = 35.0
-    azimuth_deg: float = 135.0      # clockwise from +y towards +x
-    irradiance: float = 1.0         # at the top of the atmosphere
-    color: tuple = (1.0, 1.0, 1.0)
-    angular_radius: float = atm.SUN_ANGULAR_RADIUS
-
-    def direction(self):
-        el, az = math.radians(self.elevation_deg), math.radians(self.azimuth_deg)
-        return np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
-
-    def vector(self):
-        solid_angle = 2.0 * math.pi * (1.0 - math.cos(self.angular_radius))
-        return np.concatenate([self.direction(), [math.cos(self.angular_radius), solid_angle]])
 
 
 @dataclass
@@ -115,18 +63,36 @@ class RenderSettings:
             raise ValueError(f"quality must be one of {', '.join(quality_presets())}, got {self.quality!r}")
 
 
-@dataclass
-class Terrain:
-    """A height field in metres: heights[r, c], row 0 along y = y1 (a map's top edge), column 0 along x = x0."""
-    heights: np.ndarray
-    x: tuple
-    y: tuple
+def ground_record(terrain, albedo, sky_irradiance) -> records.Ground:
+    """The ground as the kernels take it; a sky's Terrain has its heights laid from the first to the last column
+    over ``extent_x``, and likewise rows over y."""
+    heights = None if terrain is None else terrain.height_map()
+    if heights is None:
+        return records.flat_ground(albedo, sky_irradiance)
+    heights = np.ascontiguousarray(heights, float)
+    if min(heights.shape) < 2:
+        raise ValueError("terrain heights must be a finite 2-D map of at least 2 x 2")
+    x, y = terrain.extent_x, terrain.extent_y
+    if x is None or y is None:
+        raise ValueError("a terrain for the renderer needs its extent (extent_x, extent_y)")
+    return records.Ground(np.asarray(albedo, float), np.asarray(sky_irradiance, float), True, heights,
+                          float(x[0]), float(y[0]), float(x[1]), float(y[1]), float(heights.min()),
+                          float(heights.max()) + 1e-3)
 
-    def frame(self):
-        h = np.asarray(self.heights, float)
-        if h.ndim != 2 or min(h.shape) < 2 or not np.isfinite(h).all():
-            raise ValueError("terrain heights must be a finite 2-D map of at least 2 x 2")
-        return np.array([self.x[0], self.y[0], self.x[1], self.y[1], h.min(), h.max() + 1e-3, 1.0])
+
+def camera_record(camera, width, height) -> records.Camera:
+    c = camera
+    if c.type not in ("perspective", "equirectangular"):
+        raise ValueError(f"camera type must be 'perspective' or 'equirectangular', got {c.type!r}")
+    if not c.focal_mm > 0 or not c.sensor_mm > 0:
+        raise ValueError("camera focal length and sensor size must be above 0")
+    fit = c.sensor_fit
+    if fit == "AUTO":
+        fit = "HORIZONTAL" if width >= height else "VERTICAL"
+    position = np.array(c.position or (0.0, 0.0, 2.0), float)
+    return records.Camera(position, np.ascontiguousarray(c.world_rotation(), float), c.type == "equirectangular",
+                          c.sensor_mm / c.focal_mm, np.array(c.shift, float), fit != "HORIZONTAL",
+                          float(c.clip[0]), float(c.clip[1]))
 
 
 @dataclass
@@ -134,8 +100,8 @@ class RenderScene:
     camera: Camera
     sun: Sun
     volumes: list = field(default_factory=list)
-    terrain: Terrain = None
-    procedural: tuple = None        # the clouds' model (procedural.pack), for renders with settings.procedural
+    terrain: Terrain = None         # a height field (extent_x and extent_y set), or None
+    procedural: object = None       # the clouds' model (core.model.Model), for renders with settings.procedural
 
 
 @dataclass
@@ -193,7 +159,7 @@ def fibonacci_directions(n, upper_only=False):
 SHADOW_KEYS = ("cloud_shadows", "air_shadows", "ground_shadows")
 
 
-def shadow_volume(packed, sun, preset, proc):
+def shadow_volume(packed, model, sun, preset):
     """The light-space shadow volume of the clouds: cloud transmittance towards the sun on a grid whose columns
     are sun rays (so each column is integrated exactly, with no smearing between columns)."""
     w = np.asarray(sun, float)
@@ -201,8 +167,9 @@ def shadow_volume(packed, sun, preset, proc):
     u = np.cross(a, w)
     u /= np.linalg.norm(u)
     v = np.cross(w, u)
-    corners = np.array([[x, y, z] for x in (packed.box_min[0], packed.box_max[0])
-                        for y in (packed.box_min[1], packed.box_max[1]) for z in (packed.box_min[2], packed.box_max[2])])
+    c = packed.clouds
+    corners = np.array([[x, y, z] for x in (c.box_min[0], c.box_max[0]) for y in (c.box_min[1], c.box_max[1])
+                        for z in (c.box_min[2], c.box_max[2])])
     cell = preset["shadow_voxels"] * packed.min_voxel
     step = preset["shadow_step_voxels"] * packed.min_voxel
     light = corners @ np.stack([u, v, w], axis=1)           # the box's corners in light space
@@ -216,77 +183,76 @@ def shadow_volume(packed, sun, preset, proc):
     if scale > 1.0:                                   # keep the table within memory
         cell, step = cell * scale, step * scale
         dims = dims_for(cell, step)
-    frame = np.concatenate([[lo[0], lo[1], lo[2], cell, step], u, v, w])
-    shadow = np.ones(dims, np.float32)
-    it.build_shadow(shadow, frame, packed.sigma, packed.mu, packed.occupancy, packed.meta, packed.world_to_index,
-                    proc)
-    return shadow, frame
+    shadow = records.ShadowVolume(np.ones(dims, np.float32), lo, float(cell), float(step), np.stack([u, v, w]))
+    it.build_shadow(shadow.transmittance, shadow, c, model)
+    return shadow
 
 
-def _settings_vector(settings, preset, packed):
+def settings_record(settings, preset, packed) -> records.Settings:
     for key in SHADOW_KEYS:
         if preset[key] not in ("exact", "volume"):
             raise ValueError(f"quality setting {key} must be 'exact' or 'volume', got {preset[key]!r}")
-    st = np.zeros(it.N_SETTINGS)
     voxel = packed.min_voxel
-    st[it.S_CLOUD_STEP] = preset["cloud_step_voxels"] * voxel
-    st[it.S_GROWTH] = preset["step_growth_per_km"] / 1000.0
-    st[it.S_ATM_STEPS] = preset["atmosphere_steps"]
-    st[it.S_T_MIN] = preset["transmittance_min"]
-    st[it.S_FULL] = 1.0 if settings.mode == "full" else 0.0
-    st[it.S_AMBIENT] = 1.0 if settings.ambient else 0.0
-    st[it.S_CLOUDS] = 1.0 if settings.clouds and packed.count else 0.0
-    st[it.S_ATMOSPHERE] = 1.0 if settings.atmosphere else 0.0
-    st[it.S_EXACT_AIR_SHADOW] = 1.0 if preset["air_shadows"] == "exact" else 0.0
-    st[it.S_EXACT_CLOUD_SHADOW] = 1.0 if preset["cloud_shadows"] == "exact" else 0.0
-    st[it.S_EXACT_GROUND_SHADOW] = 1.0 if preset["ground_shadows"] == "exact" else 0.0
-    st[it.S_SHADOW_STEP] = preset["shadow_step_voxels"] * voxel
-    st[it.S_GROUND] = 1.0 if settings.ground else 0.0
-    st[it.S_SKIP_STEP] = vol.BRICK * voxel
-    st[it.S_SUN_DISK] = 1.0 if settings.sun_disk else 0.0
-    return st
+    return records.Settings(
+        cloud_step=preset["cloud_step_voxels"] * voxel,
+        step_growth=preset["step_growth_per_km"] / 1000.0,
+        atmosphere_steps=int(preset["atmosphere_steps"]),
+        transmittance_min=float(preset["transmittance_min"]),
+        full=settings.mode == "full",
+        ambient=bool(settings.ambient),
+        clouds=bool(settings.clouds and packed.count),
+        atmosphere=bool(settings.atmosphere),
+        ground=bool(settings.ground),
+        sun_disk=bool(settings.sun_disk),
+        shadow_step=preset["shadow_step_voxels"] * voxel,
+        skip_step=float(BRICK * voxel),
+        exact_cloud_shadow=preset["cloud_shadows"] == "exact",
+        exact_air_shadow=preset["air_shadows"] == "exact",
+        exact_ground_shadow=preset["ground_shadows"] == "exact")
 
 
-def precompute(scene, settings, packed, st, preset, proc):
-    """L_sun^cl, A, the ground's ambient irradiance, and the shadow volume, for one frame."""
+def precompute(scene, settings, packed, model, st, preset):
+    """L_sun^cl, A, the ground's sky irradiance and the shadow volume, for one frame: (Lighting, ShadowVolume,
+    Ground, st), ``st`` the settings record, changed where the shadow volume came out too coarse."""
     lut = _lut()
-    sun = scene.sun.vector()
-    sun_e = scene.sun.irradiance * np.asarray(scene.sun.color, float)
+    sun = scene.sun
+    direction = sun.direction()
+    e_sun = sun.irradiance * np.asarray(sun.color, float)
     if packed.count:
-        ref = 0.5 * (packed.box_min + packed.box_max)
+        ref = 0.5 * (packed.clouds.box_min + packed.clouds.box_max)
     else:
-        ref = np.array(scene.camera.position, float)
+        ref = np.array(scene.camera.position or (0.0, 0.0, 2.0), float)
     t_ref = np.ones(3)
     if settings.atmosphere:
-        atm.lut_transmittance(lut, ref[0], ref[1], ref[2], sun[0], sun[1], sun[2], t_ref)
-    l_sun_cl = sun_e * t_ref
-    ground = np.zeros(6)
-    ground[:3] = settings.ground_albedo
-    sky_st = st.copy()
-    sky_st[it.S_CLOUDS] = 0.0
-    sky_st[it.S_SUN_DISK] = 0.0
-    ambient = np.zeros(3)
+        atm.lut_transmittance(lut, ref[0], ref[1], ref[2], *direction, t_ref)
+    lighting = records.Lighting(direction, e_sun, math.cos(sun.angular_radius),
+                                2.0 * math.pi * (1.0 - math.cos(sun.angular_radius)), e_sun * t_ref, np.zeros(3), lut)
+    albedo = np.asarray(settings.ground_albedo, float)
+    sky_irradiance = np.zeros(3)
     if settings.atmosphere and (settings.ambient or settings.ground):
         n = int(preset["ambient_directions"])
+        clear = (st._replace(clouds=False, sun_disk=False), lighting, records.no_shadow())
         up = fibonacci_directions(n, upper_only=True)
         radiance = np.zeros((n, 3))
-        flat, no_tf = np.zeros((2, 2)), np.zeros(it.N_TERRAIN)
-        it.sky_radiance(ref[0], ref[1], 1.0, up, sun, sun_e, sky_st, lut, ground, flat, no_tf, radiance)
-        ground[3:] = 2.0 * math.pi * (radiance * up[:, 2:3]).mean(axis=0)      # cosine-weighted irradiance
+        it.sky_radiance(np.array([ref[0], ref[1], 1.0]), up, *clear, records.flat_ground(albedo, np.zeros(3)),
+                        records.empty_clouds(), records.no_phase(), radiance)
+        sky_irradiance = 2.0 * math.pi * (radiance * up[:, 2:3]).mean(axis=0)      # cosine-weighted irradiance
         if settings.ambient:
             dirs = fibonacci_directions(n)
             radiance = np.zeros((n, 3))
-            it.sky_radiance(ref[0], ref[1], ref[2], dirs, sun, sun_e, sky_st, lut, ground, flat, no_tf, radiance)
-            ambient = radiance.mean(axis=0)                                   # average over the sphere
-    shadow, frame = np.ones((2, 2, 2), np.float32), np.zeros(it.N_FRAME)
+            it.sky_radiance(ref.copy(), dirs, *clear, records.flat_ground(albedo, sky_irradiance),
+                            records.empty_clouds(), records.no_phase(), radiance)
+            lighting = lighting._replace(ambient=radiance.mean(axis=0))              # average over the sphere
+    shadow = records.no_shadow()
     users = [k for k in SHADOW_KEYS if preset[k] == "volume" and (k != "air_shadows" or settings.mode == "full")]
-    if packed.count and st[it.S_CLOUDS] and users:
-        shadow, frame = shadow_volume(packed, sun[:3], preset, proc)
-        if frame[3] > MAX_SHADOW_COARSENING * preset["shadow_voxels"] * packed.min_voxel:
+    if packed.count and st.clouds and users:
+        shadow = shadow_volume(packed, model, direction, preset)
+        if shadow.cell > MAX_SHADOW_COARSENING * preset["shadow_voxels"] * packed.min_voxel:
             # The memory cap made the volume too coarse for this scene (very wide or very fine volumes):
             # cloud samples march exact sun rays instead.
-            st[it.S_EXACT_CLOUD_SHADOW] = 1.0
-    return lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame
+            st = st._replace(exact_cloud_shadow=True)
+    terrain = scene.terrain if settings.ground else None
+    return lighting, shadow, ground_record(terrain, albedo, sky_irradiance), st
 
 
 def _procedural(scene, settings):
@@ -295,7 +261,7 @@ def _procedural(scene, settings):
         return None
     if scene.procedural is None:
         raise ValueError("procedural rendering needs a scene made from a sky (from_sky.scene(..., procedural=True))")
-    return scene.procedural
+    return model_mod.Model(*scene.procedural)
 
 
 def render(scene, settings, width, height, progress=None, should_cancel=None, tile_rows=16, on_tile=None):
@@ -311,34 +277,31 @@ def render(scene, settings, width, height, progress=None, should_cancel=None, ti
         return _render_subsampled(scene, settings, width, height, scale, progress, should_cancel, on_tile)
     t0 = time.perf_counter()
     packed = vol.pack(scene.volumes if settings.clouds else [])
-    st = _settings_vector(settings, preset, packed)
-    proc = _procedural(scene, settings)
-    lut, sun, sun_e, l_sun_cl, ambient, ground, shadow, frame = precompute(scene, settings, packed, st, preset, proc)
+    model = _procedural(scene, settings)
+    st = settings_record(settings, preset, packed)
+    lighting, shadow, ground, st = precompute(scene, settings, packed, model, st, preset)
     t_pre = time.perf_counter() - t0
-    cam = scene.camera.vector(width, height)
-    if scene.terrain is not None and settings.ground:
-        heights, tf = np.ascontiguousarray(scene.terrain.heights, float), scene.terrain.frame()
-    else:
-        heights, tf = np.zeros((2, 2)), np.zeros(it.N_TERRAIN)
-    rgb = np.zeros((height, width, 3))
-    trans = np.ones((height, width))
-    depth = np.full((height, width), np.inf)
-    pr = settings.phase
+    camera = camera_record(scene.camera, width, height)
+    image = np.zeros((height, width, it.IMAGE_CHANNELS))
+    image[..., it.CLOUD_TRANSMITTANCE] = 1.0
+    image[..., it.DEPTH] = np.inf
+    rgb, trans, depth = image[..., :3], image[..., it.CLOUD_TRANSMITTANCE], image[..., it.DEPTH]
+    # Records are made here, by this module's own classes, whoever made the settings and the scene: a kernel's
+    # disk cache names the classes of its arguments, and must not name those of another copy of the package.
+    p = settings.phase
+    phase = records.Phase(p.kind, p.params, p.cos_table, p.values)
     cancelled = False
     for row0 in range(0, height, tile_rows):
         if should_cancel is not None and should_cancel():
             cancelled = True
             break
         row1 = min(height, row0 + tile_rows)
-        it.render_rows(row0, row1, width, height, cam, sun, sun_e, st, lut, pr.kind, pr.params, pr.cos_table,
-                       pr.values, l_sun_cl, ambient, ground, heights, tf, shadow, frame, packed.sigma, packed.mu,
-                       packed.occupancy, packed.meta, packed.world_to_index, proc, packed.box_min, packed.box_max,
-                       rgb, trans, depth)
+        it.render_rows((row0, row1), camera, st, lighting, shadow, ground, packed.clouds, model, phase, image)
         if on_tile is not None:
             on_tile(row0, row1, rgb, trans, depth)
         if progress is not None:
             progress(row1 / height)
     stats = {"seconds": time.perf_counter() - t0, "precompute_seconds": t_pre, "cancelled": cancelled,
-             "l_sun_cl": l_sun_cl.tolist(), "ambient": ambient.tolist(), "width": width, "height": height,
-             "mode": settings.mode, "quality": settings.quality}
-    return RenderOutput(rgb, trans, depth, stats)
+             "l_sun_cl": lighting.l_sun_cl.tolist(), "ambient": lighting.ambient.tolist(), "width": width,
+             "height": height, "mode": settings.mode, "quality": settings.quality}
+    return RenderOutput(np.ascontiguousarray(rgb), np.ascontiguousarray(trans), np.ascontiguousarray(depth), stats)

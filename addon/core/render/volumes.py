@@ -3,14 +3,17 @@
 Any number of volumes are packed into flat arrays so the kernels can take them together.  A volume comes from a
 bake result, or from any ``.vdb`` file with a ``density`` grid (``mu`` is optional and defaults to 1).
 """
+from __future__ import annotations
+
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from .. import bundled
+from ..grid import BRICK
+from .records import VOLUME_LAYOUT, Clouds
 
-BRICK = 8
 SUPER = 4                   # bricks per super-brick along each axis
 
 
@@ -80,21 +83,16 @@ def from_vdb(path, world_from_file=None, density_scale=1.0):
 
 @dataclass
 class PackedVolumes:
-    """Volumes flattened for the kernels."""
-    sigma: np.ndarray       # float32, all volumes one after another
-    mu: np.ndarray
-    occupancy: np.ndarray   # uint8, bricks whose trilinear reach holds sigma > 0
-    meta: np.ndarray        # (K, 12) int64: offset, nx, ny, nz, brick offset, bx, by, bz, super offset, sx, sy, sz
-    world_to_index: np.ndarray  # (K, 3, 4)
-    box_min: np.ndarray     # union world box
-    box_max: np.ndarray
-    min_voxel: float
+    """Volumes flattened for the kernels (``clouds``), with what the renderer derives its steps from."""
+    clouds: Clouds
+    min_voxel: float        # the finest voxel size of any volume
     count: int
-    axis_voxel: np.ndarray = None   # finest voxel extent along each world axis
+    axis_voxel: np.ndarray  # finest voxel extent along each world axis
 
 
 def pack(volumes):
-    sig, mus, occs, meta, inv = [], [], [], [], []
+    """The volumes as one Clouds record."""
+    sig, mus, occs, layout, inv = [], [], [], [], []
     offset = occ_offset = 0
     for v in volumes:
         s = np.ascontiguousarray(v.sigma, np.float32)
@@ -119,7 +117,7 @@ def pack(volumes):
         sig.append(s.ravel())
         mus.append(np.ascontiguousarray(v.mu, np.float32).ravel())
         occs.append(np.concatenate([occ.astype(np.uint8).ravel(), sup.astype(np.uint8).ravel()]))
-        meta.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2], occ_offset + occ.size, sb[0], sb[1], sb[2]))
+        layout.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2], occ_offset + occ.size, sb[0], sb[1], sb[2]))
         inv.append(np.linalg.inv(v.index_to_world)[:3, :])
         offset += s.size
         occ_offset += occ.size + sup.size
@@ -132,40 +130,45 @@ def pack(volumes):
     else:
         box_min, box_max, min_voxel, axis_voxel = np.zeros(3), np.zeros(3), 1.0, np.ones(3)
     cat = (lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt))
-    return PackedVolumes(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
-                         np.array(meta, np.int64).reshape(-1, 12), np.array(inv, np.float64).reshape(-1, 3, 4),
-                         np.asarray(box_min, float), np.asarray(box_max, float), min_voxel, len(volumes),
-                         axis_voxel)
+    clouds = Clouds(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
+                    np.array(layout, VOLUME_LAYOUT), np.array(inv, np.float64).reshape(-1, 3, 4),
+                    np.asarray(box_min, float), np.asarray(box_max, float))
+    return PackedVolumes(clouds, min_voxel, len(volumes), axis_voxel)
+
+
+@njit(inline="always", cache=True)
+def _index(m, x, y, z):
+    """Fractional voxel index of a world point, through one volume's world-to-index transform."""
+    return (m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3],
+            m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3],
+            m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3])
 
 
 @njit(cache=True)
-def sample(sigma, mu, meta, w2i, x, y, z):
+def sample(clouds, x, y, z):
     """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside)."""
     total = 0.0
     weighted = 0.0
-    for k in range(meta.shape[0]):
-        m = w2i[k]
-        fi = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
-        fj = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
-        fk = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
-        nx, ny, nz = meta[k, 1], meta[k, 2], meta[k, 3]
+    for k in range(clouds.layout.shape[0]):
+        fi, fj, fk = _index(clouds.world_to_index[k], x, y, z)
+        v = clouds.layout[k]
+        nx, ny, nz = v.nx, v.ny, v.nz
         if fi < -1.0 or fj < -1.0 or fk < -1.0 or fi > nx or fj > ny or fk > nz:
             continue
         i0, j0, k0 = int(np.floor(fi)), int(np.floor(fj)), int(np.floor(fk))
         ti, tj, tk = fi - i0, fj - j0, fk - k0
-        base = meta[k, 0]
         s = 0.0
         sm = 0.0
-        for c in range(8):
+        for c in range(8):         # the 8 corners; those outside the volume count as 0
             di, dj, dk = c & 1, (c >> 1) & 1, (c >> 2) & 1
             ii, jj, kk = i0 + di, j0 + dj, k0 + dk
             if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
                 continue
             w = (ti if di else 1.0 - ti) * (tj if dj else 1.0 - tj) * (tk if dk else 1.0 - tk)
-            idx = base + (ii * ny + jj) * nz + kk
-            v = sigma[idx]
-            s += w * v
-            sm += w * v * mu[idx]
+            idx = v.voxel_offset + (ii * ny + jj) * nz + kk
+            sigma = clouds.sigma[idx]
+            s += w * sigma
+            sm += w * sigma * clouds.mu[idx]
         total += s
         weighted += sm
     return total, (weighted / total if total > 0.0 else 0.0)
@@ -182,19 +185,20 @@ def _axis_exit(f, g, n, cell):
 
 
 @njit(cache=True)
-def brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz):
+def brick_skip(clouds, x, y, z, dx, dy, dz):
     """Whether any volume's brick at a world point holds cloud; if none does, the distance along d to the nearest
     brick boundary (or volume entry) of any volume, which the march can skip without missing a cloud."""
     skip = np.inf
-    for k in range(meta.shape[0]):
-        m = w2i[k]
-        fx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3] + 0.5
-        fy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3] + 0.5
-        fz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3] + 0.5
+    occ = clouds.occupancy
+    for k in range(clouds.layout.shape[0]):
+        m = clouds.world_to_index[k]
+        fx, fy, fz = _index(m, x, y, z)
+        fx, fy, fz = fx + 0.5, fy + 0.5, fz + 0.5
         gx = m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz
         gy = m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz
         gz = m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz
-        nx, ny, nz = meta[k, 1], meta[k, 2], meta[k, 3]
+        v = clouds.layout[k]
+        nx, ny, nz = v.nx, v.ny, v.nz
         if fx < 0.0 or fy < 0.0 or fz < 0.0 or fx >= nx or fy >= ny or fz >= nz:
             # Distance to enter this volume's index box [0, n).
             t0, t1 = 0.0, np.inf
@@ -212,9 +216,9 @@ def brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz):
             continue
         size = BRICK * SUPER
         si, sj, sk = int(fx) // size, int(fy) // size, int(fz) // size
-        if occ[meta[k, 8] + (si * meta[k, 10] + sj) * meta[k, 11] + sk]:
+        if occ[v.super_offset + (si * v.sy + sj) * v.sz + sk]:
             bi, bj, bk = int(fx) // BRICK, int(fy) // BRICK, int(fz) // BRICK
-            if occ[meta[k, 4] + (bi * meta[k, 6] + bj) * meta[k, 7] + bk]:
+            if occ[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
                 return True, 0.0
             size = BRICK
         else:
@@ -228,19 +232,17 @@ def brick_skip(occ, meta, w2i, x, y, z, dx, dy, dz):
 
 
 @njit(cache=True)
-def occupied(occ, meta, w2i, x, y, z):
+def occupied(clouds, x, y, z):
     """Whether any volume's brick at a world point holds cloud."""
-    for k in range(meta.shape[0]):
-        m = w2i[k]
-        fi = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3] + 0.5
-        fj = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3] + 0.5
-        fk = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3] + 0.5
+    for k in range(clouds.layout.shape[0]):
+        fi, fj, fk = _index(clouds.world_to_index[k], x, y, z)
+        fi, fj, fk = fi + 0.5, fj + 0.5, fk + 0.5
         if fi < 0.0 or fj < 0.0 or fk < 0.0:
             continue
         bi, bj, bk = int(fi) // BRICK, int(fj) // BRICK, int(fk) // BRICK
-        bx, by, bz = meta[k, 5], meta[k, 6], meta[k, 7]
-        if bi >= bx or bj >= by or bk >= bz:
+        v = clouds.layout[k]
+        if bi >= v.bx or bj >= v.by or bk >= v.bz:
             continue
-        if occ[meta[k, 4] + (bi * by + bj) * bz + bk]:
+        if clouds.occupancy[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
             return True
     return False

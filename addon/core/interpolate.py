@@ -1,0 +1,45 @@
+"""Linear interpolation on regular grids, one helper per dimension, for the kernels.
+
+Fractional indices u (and v, w) are clamped to the grid: beyond the first or last node the edge value holds.
+"""
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(inline="always", cache=True)
+def _cell(u, n):
+    """Lower node and weight of a fractional index u on n nodes, clamped to [0, n - 1]."""
+    u = min(max(u, 0.0), n - 1.0)
+    i0 = min(int(u), max(n - 2, 0))
+    return i0, min(i0 + 1, n - 1), u - i0
+
+
+@njit(cache=True)
+def bilinear(field, u, v):
+    """field[u, v] of a 2-D array, bilinear."""
+    i0, i1, ti = _cell(u, field.shape[0])
+    j0, j1, tj = _cell(v, field.shape[1])
+    return ((field[i0, j0] * (1.0 - tj) + field[i0, j1] * tj) * (1.0 - ti)
+            + (field[i1, j0] * (1.0 - tj) + field[i1, j1] * tj) * ti)
+
+
+@njit(cache=True)
+def trilinear(field, u, v, w):
+    """field[u, v, w] of a 3-D array, trilinear."""
+    i0, i1, ti = _cell(u, field.shape[0])
+    j0, j1, tj = _cell(v, field.shape[1])
+    k0, k1, tk = _cell(w, field.shape[2])
+    near = ((field[i0, j0, k0] * (1.0 - tk) + field[i0, j0, k1] * tk) * (1.0 - tj)
+            + (field[i0, j1, k0] * (1.0 - tk) + field[i0, j1, k1] * tk) * tj)
+    far = ((field[i1, j0, k0] * (1.0 - tk) + field[i1, j0, k1] * tk) * (1.0 - tj)
+           + (field[i1, j1, k0] * (1.0 - tk) + field[i1, j1, k1] * tk) * tj)
+    return near * (1.0 - ti) + far * ti
+
+
+@njit(cache=True)
+def bilinear_columns(field, grid, x, y):
+    """A per-column field (nx, ny) of a VoxelGrid at world (x, y), between column centres; -1 outside the grid."""
+    if x < grid.x0 or y < grid.y0 or x > grid.x0 + grid.nx * grid.voxel or y > grid.y0 + grid.ny * grid.voxel:
+        return -1.0
+    return bilinear(field, (x - grid.x0) / grid.voxel - 0.5, (y - grid.y0) / grid.voxel - 0.5)

@@ -1,0 +1,141 @@
+"""The records the render kernels take: named tuples of arrays and numbers, one per part of the scene.
+
+numba types a ``NamedTuple`` field by field, so a kernel reads ``settings.cloud_step`` or ``clouds.sigma`` at the
+cost of a plain argument.  Each record is flat (its fields are arrays and numbers, no tuples): numba's parallel
+loops cannot take nested tuples, so the parallel kernels take the flat records and put them together into a
+``Scene`` inside the loop.  The Python-side descriptions (``core.sky.Camera``, ``core.sky.Sun``,
+``RenderSettings``, ``CloudVolume``) build them; nothing here is computed.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Camera(NamedTuple):
+    """A pinhole or equirectangular camera; it looks down its own -z axis."""
+    position: np.ndarray        # (3,) metres
+    rotation: np.ndarray        # (3, 3) world from camera
+    equirectangular: bool
+    scale: float                # sensor / focal length
+    shift: np.ndarray           # (2,) in units of the larger image side
+    fit_vertical: bool          # the sensor spans the image height (else its width)
+    clip_start: float
+    clip_end: float
+
+
+class Lighting(NamedTuple):
+    """The sun, and what it and the sky give, precomputed once per frame (paper, section 4)."""
+    sun_direction: np.ndarray   # (3,) unit vector towards the sun
+    sun_irradiance: np.ndarray  # (3,) RGB irradiance above the atmosphere, E_sun
+    sun_cos_radius: float       # cosine of the sun disc's angular radius
+    sun_solid_angle: float      # of the sun disc, sr
+    l_sun_cl: np.ndarray        # (3,) sunlight reaching the clouds, L_sun^cl
+    ambient: np.ndarray         # (3,) ambient sky light at the clouds, A
+    air_transmittance: np.ndarray   # (heights, angles, 3) sun transmittance of the air, T_atm(p, sun)
+
+
+class ShadowVolume(NamedTuple):
+    """Cloud transmittance towards the sun on a light-space grid: node (i, j, k) lies at
+    (u0 + i cell) U + (v0 + j cell) V + (w0 + k step) W, with W pointing at the sun."""
+    transmittance: np.ndarray   # (nu, nv, nw) float32
+    origin: np.ndarray          # (3,): u0, v0, w0
+    cell: float
+    step: float
+    axes: np.ndarray            # (3, 3): rows U, V, W
+
+
+class Ground(NamedTuple):
+    """The Lambertian ground: the planet sphere, and a height field over [x0, x1] x [y0, y1] (heights[r, c],
+    row 0 along y1, column 0 along x0) where ``terrain`` is on."""
+    albedo: np.ndarray          # (3,)
+    sky_irradiance: np.ndarray  # (3,) cosine-weighted irradiance of the clear sky
+    terrain: bool
+    heights: np.ndarray
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    h_min: float
+    h_max: float
+
+
+class Phase(NamedTuple):
+    """A phase function as ``phase.evaluate`` reads it."""
+    kind: int
+    params: np.ndarray          # (4,)
+    cos_table: np.ndarray       # tabulated kinds: ascending cos(theta) ...
+    values: np.ndarray          # ... and the values there
+
+
+class Settings(NamedTuple):
+    """The integrator's settings: one quality preset resolved for one scene (lengths in metres)."""
+    cloud_step: float
+    step_growth: float          # per metre of distance
+    atmosphere_steps: int
+    transmittance_min: float    # rays stop when every channel of T falls below this
+    full: bool                  # clouds shadow the air's sun rays (full mode)
+    ambient: bool
+    clouds: bool
+    atmosphere: bool
+    ground: bool
+    sun_disk: bool
+    shadow_step: float          # step of exact secondary rays
+    skip_step: float            # one brick: the nudge past a skipped brick's boundary
+    exact_cloud_shadow: bool    # exact secondary rays for cloud samples (else the shadow volume) ...
+    exact_air_shadow: bool      # ... for air samples
+    exact_ground_shadow: bool   # ... for the ground
+
+
+VOLUME_LAYOUT = np.dtype([(name, np.int64) for name in (
+    "voxel_offset", "nx", "ny", "nz",           # voxels of the volume in Clouds.sigma
+    "brick_offset", "bx", "by", "bz",           # its bricks in Clouds.occupancy ...
+    "super_offset", "sx", "sy", "sz")], align=True)     # ... then its super-bricks
+
+
+class Clouds(NamedTuple):
+    """Every cloud volume, flattened: sigma and mu one volume after another, brick occupancy, transforms."""
+    sigma: np.ndarray           # float32, 1/m
+    mu: np.ndarray              # float32, in [0, 1]
+    occupancy: np.ndarray       # uint8: bricks whose trilinear reach holds sigma > 0, then super-bricks
+    layout: np.ndarray          # (K,) VOLUME_LAYOUT
+    world_to_index: np.ndarray  # (K, 3, 4)
+    box_min: np.ndarray         # (3,) the union of the volumes' boxes
+    box_max: np.ndarray
+
+
+class Media(NamedTuple):
+    """The two media a ray goes through and what lights them: what one step of the march reads."""
+    settings: Settings
+    lighting: Lighting
+    shadow: ShadowVolume
+    clouds: Clouds
+    model: object               # core.model.Model: sigma and mu from the model itself; None: from the grids
+
+
+class Scene(NamedTuple):
+    """Everything a ray needs, put together inside the kernels from the flat records."""
+    media: Media
+    ground: Ground
+    phase: Phase
+
+
+def empty_clouds() -> Clouds:
+    box = np.zeros(3)
+    return Clouds(np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.uint8),
+                  np.zeros(0, VOLUME_LAYOUT), np.zeros((0, 3, 4)), box, box)
+
+
+def no_shadow() -> ShadowVolume:
+    return ShadowVolume(np.ones((2, 2, 2), np.float32), np.zeros(3), 1.0, 1.0, np.eye(3))
+
+
+def flat_ground(albedo, sky_irradiance) -> Ground:
+    """The planet's sphere with no terrain."""
+    return Ground(np.asarray(albedo, float), np.asarray(sky_irradiance, float), False, np.zeros((2, 2)), 0.0, 0.0,
+                  1.0, 1.0, 0.0, 0.0)
+
+
+def no_phase() -> Phase:
+    return Phase(0, np.zeros(4), np.zeros(2), np.zeros(2))
