@@ -2,7 +2,7 @@
 """Project set-up and tasks.  Every command creates or reuses the virtual environment in .venv/.
 
     python3.11 dev.py run      bake and render the bundled example sky headless (out/quickstart.vdb, .png)
-    python3.11 dev.py test     run the test suite
+    python3.11 dev.py test     run the linter (ruff) and the test suite
     python3.11 dev.py build    build the installable extension zip into dist/ (downloads the bundled wheels)
     python3.11 dev.py bench    run the bake benchmark (benchmarks/bake.py)
     python3.11 dev.py assets   write the node-group asset library node_groups/multigenre_clouds.blend
@@ -112,6 +112,10 @@ def main(argv):
     if command == "run":
         return run_python("examples/bake_and_render.py", "examples/quickstart.toml", "out")
     if command == "test":
+        lint = run_python("-m", "ruff", "check", "--output-format", "concise", ".")
+        if lint != 0:
+            print("the linter found the problems above (python3.11 dev.py test runs it before the tests)")
+            return lint
         return run_python("-m", "pytest", "-q", "tests", *argv[1:])
     if command == "build":
         build()

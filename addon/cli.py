@@ -8,7 +8,6 @@ import numpy as np
 from .core import bake as bake_mod
 from .core import sequence
 from .core import sky as sky_mod
-from .core import vdb
 
 
 class _Progress:

@@ -73,7 +73,8 @@ def main(argv=None):
     RESULTS.mkdir(parents=True, exist_ok=True)
     cache = ROOT / "out" / "bench_cache"
     cache.mkdir(parents=True, exist_ok=True)
-    key = hashlib.sha256(args.sky.read_bytes() + bake.MODEL_VERSION.encode()).hexdigest()[:12]   # stale on model changes
+    # The cached reference goes stale when the model changes.
+    key = hashlib.sha256(args.sky.read_bytes() + bake.MODEL_VERSION.encode()).hexdigest()[:12]
     for mode in ("full", "simplified"):
         cached = cache / f"reference_{key}_{mode}_{W}x{H}.npz"
         if args.reuse_reference and cached.exists():

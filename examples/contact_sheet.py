@@ -12,7 +12,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import bake_and_render as br  # noqa: E402  (sets up an isolated Blender user folder before bpy)
-
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 

@@ -19,7 +19,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bake_and_render as br  # noqa: E402  (sets up an isolated Blender user folder before bpy)
-
 import bpy  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))

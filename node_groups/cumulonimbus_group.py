@@ -3,8 +3,8 @@
 A hyperboloid tower around the cell's axis, with domain distortion, the anvil pushed downwind by the upper
 wind, billows from completed Worley turbulence and the cirriform corolla; outputs Sigma and Sigma Mu.
 """
-from ..addon.core import bake, cumulonimbus as cb
-from ..addon.core import genres
+from ..addon.core import bake, genres
+from ..addon.core import cumulonimbus as cb
 from .graph import Graph, new_tree
 from .layer_genre import COMMON_INPUTS, parameter_inputs, socket_label
 
@@ -79,7 +79,8 @@ def build():
     turb = g.octave_sum("worley", g.vmath("SCALE", g.vec(px, py, pz), scale=binv), p["billow_octaves"], 3.0, 0.33,
                         seed, stream(cb.STREAM_BILLOW), cb.MAX_OCTAVES)
     billows = g.mul(p["billow_strength"], g.sub(1.0, turb))
-    billowed = g.mul(g.math("GREATER_THAN", p["billow_octaves"], 0.5), g.math("GREATER_THAN", p["billow_strength"], 0.0))
+    billowed = g.mul(g.math("GREATER_THAN", p["billow_octaves"], 0.5),
+                     g.math("GREATER_THAN", p["billow_strength"], 0.0))
     s = g.sub(s, g.switch(billowed, 0.0, billows))
     tower = g.mul(p["sigma"], g.clamp01(s))
     # The corolla: a streaked cirriform fringe in the anvil layer, from r out to corolla_factor * r.

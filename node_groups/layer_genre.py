@@ -5,7 +5,6 @@
 defaults from ``genres.toml``, so it appears in the Add menu and the asset browser by name.
 """
 from ..addon.core import genres, layer
-
 from .graph import Graph, new_tree
 
 LAYER_GROUP = "Multigenre Layer"

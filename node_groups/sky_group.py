@@ -15,7 +15,6 @@ import numpy as np
 
 from ..addon.core import coverage as coverage_mod
 from ..addon.core import genres
-from ..addon.core import sky as sky_mod
 from . import LIBRARY, cumulonimbus_group, layer_genre
 from .graph import Graph, new_tree
 

@@ -22,8 +22,9 @@ SMALL_SKY = {
 
 @pytest.fixture
 def small_sky():
-    from addon.core import sky
     import copy
+
+    from addon.core import sky
     return sky.from_dict(copy.deepcopy(SMALL_SKY))
 
 
@@ -31,6 +32,7 @@ def small_sky():
 def blender():
     """bpy with this checkout enabled as the extension ``bl_ext.dev.multigenre_clouds``."""
     import bpy
+
     import dev
     dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
     return bpy

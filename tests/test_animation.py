@@ -4,9 +4,9 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 from addon.core import bake, coverage, maps, sequence, sky, vdb
-from conftest import REPO
 
 DOMAIN = {"x": [-1200.0, 1200.0], "y": [-1000.0, 1000.0], "z": [0.0, 2600.0], "voxel_size": 40.0}
 

@@ -1,7 +1,6 @@
 """The add-on inside Blender: scene settings, the bake operator, the Volume object and its material."""
 import numpy as np
 import pytest
-
 from conftest import REPO
 
 

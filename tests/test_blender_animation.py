@@ -200,6 +200,7 @@ def test_animation_renders_frame_by_frame_with_both_engines(blender, empty_scene
 
 def test_the_cold_front_loads_with_its_keys_and_matches_the_core_coverage(blender, empty_scene, tmp_path):
     from conftest import REPO
+
     from addon.core import sky as sky_mod
     path = REPO / "examples" / "cold_front" / "cold_front.toml"
     assert blender.ops.multigenre.load_sky(filepath=str(path)) == {"FINISHED"}

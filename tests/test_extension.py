@@ -5,7 +5,6 @@ import sys
 import zipfile
 
 import pytest
-
 from conftest import REPO
 
 sys.path.insert(0, str(REPO))

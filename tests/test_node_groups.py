@@ -1,9 +1,10 @@
 """The Geometry Nodes groups: the grids they evaluate against the core's bake, voxel for voxel."""
 import numpy as np
 import pytest
-
-from addon.core import bake, bundled, genres, noise, sky as sky_mod
 from conftest import REPO
+
+from addon.core import bake, bundled, genres, noise
+from addon.core import sky as sky_mod
 
 PRESETS = sorted(p.stem for p in (REPO / "examples" / "genres").glob("*.toml"))
 
@@ -160,7 +161,6 @@ def test_keyed_elapsed_time_moves_the_clouds_as_the_core_does(blender, groups):
 
 
 def test_an_unedited_group_bakes_exactly_like_its_sky_and_edits_reach_the_bake(blender, groups, tmp_path):
-    from addon.core import vdb
     sg = _module("sky_group")
     s = sky_mod.load(REPO / "examples" / "mixed_sky.toml")
     tree = sg.build_sky_group(s)
@@ -232,7 +232,6 @@ def test_world_setup_matches_the_engine_sun_and_zenith(blender, groups):
 
 
 def test_the_asset_library_holds_every_group_in_its_catalogs_and_each_evaluates(blender, groups):
-    library = _module("library")
     graph = _module("graph")
     path = REPO / "node_groups" / "multigenre_clouds.blend"
     cats = (REPO / "node_groups" / "blender_assets.cats.txt").read_text()

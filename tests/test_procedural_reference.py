@@ -4,7 +4,9 @@ import copy
 import numpy as np
 import pytest
 
-from addon.core import bake, model as model_mod, sky as sky_mod
+from addon.core import bake
+from addon.core import model as model_mod
+from addon.core import sky as sky_mod
 from addon.core.render import from_sky, renderer, volumes
 
 SKY = {"seed": 11, "domain": {"x": [-1200.0, 1200.0], "y": [-1000.0, 1000.0], "z": [0.0, 2600.0], "voxel_size": 40.0},
@@ -76,6 +78,7 @@ def test_model_rendering_needs_a_scene_made_from_a_sky():
 def test_command_line_renders_from_the_model(tmp_path):
     import subprocess
     import sys
+
     from conftest import REPO
     (tmp_path / "sky.toml").write_text('[domain]\nx = [-800.0, 800.0]\ny = [-800.0, 800.0]\nz = [0.0, 2000.0]\n'
                                        'voxel_size = 50.0\n[genres.stratus]\ncoverage = 1.0\n'

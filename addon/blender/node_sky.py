@@ -82,7 +82,8 @@ class MULTIGENRE_OT_add_asset_library(bpy.types.Operator):
 
     def execute(self, context):
         folder = str(library.HERE)
-        if any(bpy.path.abspath(lib.path).rstrip("/") == folder for lib in context.preferences.filepaths.asset_libraries):
+        libraries = context.preferences.filepaths.asset_libraries
+        if any(bpy.path.abspath(lib.path).rstrip("/") == folder for lib in libraries):
             self.report({"INFO"}, f"{folder} is already an asset library")
             return {"CANCELLED"}
         bpy.ops.preferences.asset_library_add(directory=folder)

@@ -1,8 +1,17 @@
 """register() and unregister(), symmetric: every class and property added is removed in reverse order."""
 import bpy
 
-from . import (coverage_ops, engine, node_sky, operators, panels, properties, render_panels, render_properties,
-               world_setup)
+from . import (
+    coverage_ops,
+    engine,
+    node_sky,
+    operators,
+    panels,
+    properties,
+    render_panels,
+    render_properties,
+    world_setup,
+)
 
 _CLASSES = (*properties.classes, *render_properties.classes, *operators.classes, *coverage_ops.classes,
             *node_sky.classes, *world_setup.classes, *panels.classes, *render_panels.classes, *engine.classes)

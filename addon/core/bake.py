@@ -165,7 +165,6 @@ def plan(sky):
     dom = sky.domain
     shape = dom.shape()
     nx, ny, nz = shape
-    h = dom.voxel_size
     warnings = []
     zoff = terrain.filtered_elevation(sky.terrain, dom)
 
@@ -337,7 +336,9 @@ def _units(p, dense, keyed):
     if p.cells is not None:
         c = p.cells
         cells = c.record(p.sky.wind.upper_velocity)
-        o = p.origins if dense else p.origins[_box_bricks(c.boxes, p.sky.domain, p.shape)[tuple((p.origins // BRICK).T)]]
+        o = p.origins
+        if not dense:
+            o = o[_box_bricks(c.boxes, p.sky.domain, p.shape)[tuple((o // BRICK).T)]]
 
         def run(o, sig, smu):
             cumulonimbus.evaluate_bricks(o, cells, p.zoff, grid, sig, smu)

@@ -12,13 +12,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 sys.path.insert(0, str(REPO))
 
-from addon.core import sequence, sky as sky_mod, vdb  # noqa: E402
+from addon.core import sequence, vdb  # noqa: E402
+from addon.core import sky as sky_mod
 from addon.core.render import from_sky, image, renderer  # noqa: E402
 
 STRIP_FRAMES = (4, 8, 11, 13, 16, 20)

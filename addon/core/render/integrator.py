@@ -67,7 +67,8 @@ IMAGE_CHANNELS = 5
 
 @njit(inline="always", cache=True)
 def _point(ray, t):
-    return ray.origin[0] + t * ray.direction[0], ray.origin[1] + t * ray.direction[1], ray.origin[2] + t * ray.direction[2]
+    o, d = ray.origin, ray.direction
+    return o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]
 
 
 @njit(cache=True)
@@ -188,7 +189,7 @@ def build_shadow(values, shadow, clouds, model):
             values[i, j, k] = math.exp(-tau)
 
 
-@njit(cache=True)
+@njit(inline="always", cache=True)
 def sun_cloud_transmittance(x, y, z, exact, settings, lighting, shadow, clouds, model):
     """T_cl(p, sun): an exact secondary ray, or the shadow volume (cloud, air and ground samples each have their
     own setting, ``exact``)."""
@@ -215,6 +216,22 @@ def _air(x, y, z, t, lighting):
     return Air(rayleigh, mie, extinction, air_sun_transmittance(lighting, x, y, z), t)
 
 
+@njit(inline="always", cache=True)
+def j_atm_source(c, ray, air, t_cl_sun, lighting):
+    """The integrand of equation 4 (J_atm) at p, channel c, without T(o, p): the air's single scattering of the
+    sunlight, sigma_s_atm(p) P_atm(theta) T(p, sun) L_sun_atm, with T(p, sun) = T_atm(p, sun) T_cl(p, sun)
+    (``t_cl_sun`` is 1 in simplified mode)."""
+    return ((air.rayleigh_scattering[c] * ray.p_rayleigh + air.mie_scattering * ray.p_mie)
+            * air.sun_transmittance[c] * t_cl_sun * lighting.sun_irradiance[c])
+
+
+@njit(inline="always", cache=True)
+def j_cl_source(c, ray, sigma_cl, mu, t_cl_sun, lighting):
+    """The integrand of equation 5 (J_cl) at p, channel c, without T(o, p):
+    sigma_s_cl(p) (P_cl(theta) T_cl(p, sun) L_sun_cl + mu(p) A)."""
+    return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + mu * lighting.ambient[c])
+
+
 @njit(cache=True)
 def step(ray, path, t, dt, in_clouds, settings, lighting, shadow, clouds, model):
     """One step of equations 4 and 5, from t to t + dt, with the sources at the step's midpoint p:
@@ -239,16 +256,14 @@ def step(ray, path, t, dt, in_clouds, settings, lighting, shadow, clouds, model)
         air = _air(x, y, z, tm, lighting)
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
     mu_a = mu if settings.ambient else 0.0
-    e_sun = lighting.sun_irradiance
     j_atm, j_cl, transmittance = path.j_atm, path.j_cl, path.transmittance
     for c in range(3):
         s_atm = 0.0
         sigma_t = sigma_cl
         if settings.atmosphere:
-            s_atm = ((air.rayleigh_scattering[c] * ray.p_rayleigh + air.mie_scattering * ray.p_mie)
-                     * air.sun_transmittance[c] * t_cl_sun_air * e_sun[c])
+            s_atm = j_atm_source(c, ray, air, t_cl_sun_air, lighting)
             sigma_t = air.extinction[c] + sigma_cl
-        s_cl = sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + mu_a * lighting.ambient[c])
+        s_cl = j_cl_source(c, ray, sigma_cl, mu_a, t_cl_sun, lighting)
         tau = sigma_t * dt
         if tau > 1e-12:
             step_t = math.exp(-tau)

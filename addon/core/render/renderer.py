@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..genres import DATA_DIR
 from .. import model as model_mod
+from ..genres import DATA_DIR
 from ..grid import BRICK
 from ..sky import Camera, Sun, Terrain
 from . import atmosphere as atm

@@ -129,7 +129,9 @@ def pack(volumes):
         axis_voxel = np.min([v.axis_voxel_size() for v in volumes], axis=0)
     else:
         box_min, box_max, min_voxel, axis_voxel = np.zeros(3), np.zeros(3), 1.0, np.ones(3)
-    cat = (lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt))
+
+    def cat(parts, dt):
+        return np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt)
     clouds = Clouds(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
                     np.array(layout, VOLUME_LAYOUT), np.array(inv, np.float64).reshape(-1, 3, 4),
                     np.asarray(box_min, float), np.asarray(box_max, float))
