@@ -8,6 +8,8 @@ a digest of the core's sources: numba's index pickles the kernels' record
 types, and an index written by another version of a record cannot be read.
 Set MULTIGENRE_CACHE_DIR to move it.
 """
+from __future__ import annotations
+
 import hashlib
 import os
 import shutil
@@ -16,7 +18,7 @@ from pathlib import Path
 import numba
 
 
-def cache_root():
+def cache_root() -> Path:
     """Where the project caches what it computes once (compiled kernels, the Mie phase table)."""
     base = os.environ.get("MULTIGENRE_CACHE_DIR")
     if base:
@@ -24,14 +26,14 @@ def cache_root():
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
 
 
-def _sources_digest():
+def _sources_digest() -> str:
     h = hashlib.sha256()
     for path in sorted(Path(__file__).parent.rglob("*.py")):
         h.update(path.read_bytes())
     return h.hexdigest()[:12]
 
 
-def _kernel_cache():
+def _kernel_cache() -> Path:
     """This version's kernel cache; the folders of other versions of the same package are removed."""
     prefix = "numba-" + __name__.replace(".", "_") + "-"
     folder = cache_root() / (prefix + _sources_digest())

@@ -16,10 +16,15 @@ keeps the parts of the last bake: baking the next frame of an animation
 re-evaluates only the genres whose inputs changed (coverage, wind shift,
 parameters), which is what makes frame-range bakes cheap when few genres move.
 """
+from __future__ import annotations
+
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +32,12 @@ from . import coverage as coverage_mod
 from . import cumulonimbus, layer, model, terrain
 from . import genres as genre_table
 from .grid import BRICK, of_domain
+
+if TYPE_CHECKING:
+    from .cumulonimbus import Cells
+    from .layer import LayerGenres
+    from .sky import Coverage, Domain, GenreLayer, Sky
+
 
 MODEL_VERSION = "2"          # 2: noise offsets from the Random Value hash (node-group parity)
 _BRICK_BYTES = BRICK ** 3 * 4 * 2          # sigma and mu, float32
@@ -58,15 +69,15 @@ class BakePlan:
     warnings: list = field(default_factory=list)
 
     @property
-    def brick_count_total(self):
+    def brick_count_total(self) -> int:
         return int(np.prod([-(-n // BRICK) for n in self.shape]))
 
     @property
-    def genres(self):
+    def genres(self) -> list[str]:
         names = [g.key for g in self.layers]
         return names + ([g.key for g in self.cells.layers] if self.cells is not None else [])
 
-    def layer_genres(self, genres=slice(None)):
+    def layer_genres(self, genres: slice = slice(None)) -> LayerGenres:
         """The layer genres (all, or a slice of them) as the kernels take them."""
         return layer.LayerGenres(self.params[genres], self.offsets[genres], self.coverage[genres],
                                  np.ascontiguousarray(self.shifts[genres], np.float64))
@@ -83,7 +94,7 @@ class CumulonimbusCells:
     coverage: np.ndarray        # (nx, ny) float32, the entries' coverage combined (max)
     owners: list = field(default_factory=list)  # the key of the entry each cell belongs to
 
-    def record(self, upper_wind):
+    def record(self, upper_wind: tuple[float, float]) -> Cells:
         """The cells as the kernels take them."""
         return cumulonimbus.Cells(self.params, self.centres, self.offsets, self.boxes,
                                   np.ascontiguousarray(self.shifts, np.float64), self.coverage,
@@ -102,7 +113,7 @@ class BakeResult:
     stats: dict
     warnings: list
 
-    def dense(self):
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
         """sigma and mu as dense (nx, ny, nz) arrays (small domains only: tests, previews)."""
         nx, ny, nz = self.shape
         pad = [-(-n // BRICK) * BRICK for n in self.shape]
@@ -114,16 +125,16 @@ class BakeResult:
         return sigma[:nx, :ny, :nz], mu[:nx, :ny, :nz]
 
 
-def params_hash(sky):
+def params_hash(sky: Sky) -> str:
     """SHA-256 of everything that determines the grids (genres, coverage sources, domain, seed, terrain)."""
-    def digest(image, array):
+    def digest(image: Path | None, array: np.ndarray | None) -> str | None:
         if image is not None:
             return hashlib.sha256(image.read_bytes()).hexdigest()
         if array is not None:
             return hashlib.sha256(np.ascontiguousarray(array, np.float64).tobytes()).hexdigest()
         return None
 
-    def cov(c):
+    def cov(c: Coverage) -> dict:
         d = {k: v for k, v in vars(c).items() if k not in ("image", "array", "keys")}
         d["map_sha256"] = digest(c.image, c.array)
         d["keys"] = [(k.frame, digest(k.image, k.array)) for k in c.keys]
@@ -141,14 +152,14 @@ def params_hash(sky):
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def _upper_bound_bytes(sky):
+def _upper_bound_bytes(sky: Sky) -> int:
     nx, ny, nz = sky.domain.shape()
     n_genres = max(1, len(sky.genres))
     bricks = -(-nx // BRICK) * -(-ny // BRICK) * -(-nz // BRICK)
     return nx * ny * n_genres * 12 + bricks * n_genres * 2
 
 
-def _check_budget(sky, needed):
+def _check_budget(sky: Sky, needed: int) -> None:
     budget = sky.memory_budget_gb * 2 ** 30
     if needed > budget:
         raise BakeRefused(
@@ -157,7 +168,7 @@ def _check_budget(sky, needed):
             f"a smaller domain, less coverage, or raise bake.memory_budget_gb")
 
 
-def plan(sky):
+def plan(sky: Sky) -> BakePlan:
     """Coverage, terrain offsets and the list of candidate bricks, with a memory estimate.
 
     Raises BakeRefused before allocating anything large if the sky cannot fit the budget."""
@@ -204,7 +215,8 @@ def plan(sky):
                     masks[bx, by, bz], shape, memory, cells, warnings)
 
 
-def _footprints(field2d, shape, reduce, pad_mode="constant"):
+def _footprints(field2d: np.ndarray, shape: tuple[int, int, int], reduce: Callable,
+                pad_mode: str = "constant") -> np.ndarray:
     """Reduce a (nx, ny) field over each brick column's 8 x 8 footprint: (nbx, nby)."""
     nx, ny, _ = shape
     nbx, nby = -(-nx // BRICK), -(-ny // BRICK)
@@ -212,13 +224,14 @@ def _footprints(field2d, shape, reduce, pad_mode="constant"):
     return reduce(padded.reshape(nbx, BRICK, nby, BRICK), axis=(1, 3))
 
 
-def _brick_z(dom, shape):
+def _brick_z(dom: Domain, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
     nbz = -(-shape[2] // BRICK)
     lo = dom.z[0] + np.arange(nbz) * BRICK * dom.voxel_size
     return lo, lo + BRICK * dom.voxel_size
 
 
-def _layer_bricks(g, cov, zoff, dom, shape):
+def _layer_bricks(g: GenreLayer, cov: np.ndarray, zoff: np.ndarray, dom: Domain,
+                  shape: tuple[int, int, int]) -> np.ndarray:
     """Bricks (nbx, nby, nbz) where a layer genre has coverage over the footprint and its band overlaps."""
     foot = _footprints(cov, shape, np.max) > 0
     follow = g.params["terrain_follow"]
@@ -230,7 +243,7 @@ def _layer_bricks(g, cov, zoff, dom, shape):
     return overlap & foot[..., None]
 
 
-def _box_bricks(boxes, dom, shape):
+def _box_bricks(boxes: np.ndarray, dom: Domain, shape: tuple[int, int, int]) -> np.ndarray:
     """Bricks (nbx, nby, nbz) that overlap any of the world-space boxes (x0, x1, y0, y1, z0, z1)."""
     nbx, nby, nbz = (-(-n // BRICK) for n in shape)
     out = np.zeros((nbx, nby, nbz), bool)
@@ -245,7 +258,8 @@ def _box_bricks(boxes, dom, shape):
     return out
 
 
-def _cumulonimbus_cells(sky, storms, zoff, warnings):
+def _cumulonimbus_cells(sky: Sky, storms: list[tuple[GenreLayer, np.ndarray]], zoff: np.ndarray,
+                        warnings: list[str]) -> CumulonimbusCells:
     dom = sky.domain
     rows, centres, offsets, per_cell, shifts, owners = [], [], [], [], [], []
     combined = np.zeros(storms[0][1].shape, np.float32)
@@ -275,7 +289,7 @@ def _cumulonimbus_cells(sky, storms, zoff, warnings):
                              np.array(offsets), boxes, np.array(shifts, np.float64), combined, owners)
 
 
-def dense_plan(sky):
+def dense_plan(sky: Sky) -> BakePlan:
     """The same plan without culling: every brick evaluates every genre at every voxel (tests, benchmarks)."""
     p = plan(sky)
     nbx, nby, nbz = (-(-n // BRICK) for n in p.shape)
@@ -298,14 +312,14 @@ class _Part:
 class BakeCache:
     """The parts of the last bake, by a hash of their inputs; pass the same cache to each frame's bake."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.parts = {}
 
-    def nbytes(self):
+    def nbytes(self) -> int:
         return sum(p.sigma.nbytes + p.smu.nbytes for p in self.parts.values())
 
 
-def _digest(*arrays_and_values):
+def _digest(*arrays_and_values) -> str:
     h = hashlib.sha256()
     for a in arrays_and_values:
         h.update(np.ascontiguousarray(a).tobytes() if isinstance(a, np.ndarray) else repr(a).encode())
@@ -316,11 +330,11 @@ def _digest(*arrays_and_values):
 class _Unit:
     """A part to evaluate: one layer genre, or all the cumulonimbus cells."""
 
-    def __init__(self, name, key, origins, evaluate):
+    def __init__(self, name: str, key: str | None, origins: np.ndarray, evaluate: Callable) -> None:
         self.name, self.key, self.origins, self.evaluate = name, key, origins, evaluate
 
 
-def _units(p, dense, keyed):
+def _units(p: BakePlan, dense: bool, keyed: bool) -> list[_Unit]:
     """The parts to evaluate; with ``keyed`` each carries a hash of its inputs (for a BakeCache), else None."""
     grid = of_domain(p.sky.domain)
     digest = _digest if keyed else (lambda *inputs: None)
@@ -329,7 +343,7 @@ def _units(p, dense, keyed):
     for gi, g in enumerate(p.layers):
         genre = p.layer_genres(slice(gi, gi + 1))
 
-        def run(o, sig, smu, genre=genre):
+        def run(o: np.ndarray, sig: np.ndarray, smu: np.ndarray, genre: layer.LayerGenres = genre) -> None:
             layer.evaluate_bricks(o, np.ones((len(o), 1), bool), genre, p.zoff, grid, sig, smu, not dense)
         key = digest("layer", common, p.params[gi], p.offsets[gi], p.coverage[gi], p.shifts[gi])
         units.append(_Unit(g.key, key, p.origins[p.masks[:, gi]], run))
@@ -340,7 +354,7 @@ def _units(p, dense, keyed):
         if not dense:
             o = o[_box_bricks(c.boxes, p.sky.domain, p.shape)[tuple((o // BRICK).T)]]
 
-        def run(o, sig, smu):
+        def run(o: np.ndarray, sig: np.ndarray, smu: np.ndarray) -> None:
             cumulonimbus.evaluate_bricks(o, cells, p.zoff, grid, sig, smu)
         key = digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage,
                      cells.upper_wind)
@@ -348,7 +362,8 @@ def _units(p, dense, keyed):
     return units
 
 
-def _evaluate(unit, chunk_bricks, done, total, progress, should_cancel):
+def _evaluate(unit: _Unit, chunk_bricks: int, done: int, total: int, progress: Callable | None,
+              should_cancel: Callable | None) -> tuple[_Part, int]:
     keep_o, keep_s, keep_m = [], [], []
     n = len(unit.origins)
     for start in range(0, n, chunk_bricks):
@@ -371,7 +386,7 @@ def _evaluate(unit, chunk_bricks, done, total, progress, should_cancel):
     return _Part(np.concatenate(keep_o), np.concatenate(keep_s), np.concatenate(keep_m)), done
 
 
-def _merge(parts, shape):
+def _merge(parts: list[_Part], shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sum the parts brick by brick, in part order; bricks sorted by their position."""
     if not parts:
         empty = np.zeros((0, BRICK, BRICK, BRICK), np.float32)
@@ -393,7 +408,8 @@ def _merge(parts, shape):
     return origins, sigma, smu
 
 
-def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024, cache=None):
+def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | None = None, dense: bool = False,
+         chunk_bricks: int = 1024, cache: BakeCache | None = None) -> BakeResult:
     """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
     ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off.
     ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change."""
@@ -430,6 +446,6 @@ def bake(sky, progress=None, should_cancel=None, dense=False, chunk_bricks=1024,
     return BakeResult(sky, p.shape, origins, sigma, mu, p.genres, params_hash(sky), stats, p.warnings)
 
 
-def _finish_mu(sigma, smu):
+def _finish_mu(sigma: np.ndarray, smu: np.ndarray) -> None:
     """Turn the accumulated sigma * mu into mu, in place (``model.ambient_modulation`` at every voxel)."""
     model.finish_mu(sigma.reshape(-1), smu.reshape(-1))

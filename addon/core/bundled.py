@@ -4,10 +4,13 @@ Inside Blender they import directly.  With the ``bpy`` module from PyPI they
 appear once ``bpy.utils.expose_bundled_modules()`` has run.  Nothing else of
 ``bpy`` is used, so the core stays usable wherever those modules exist.
 """
+from __future__ import annotations
+
 import importlib
+from types import ModuleType
 
 
-def _import_bundled(*names):
+def _import_bundled(*names: str) -> ModuleType:
     for name in names:
         try:
             return importlib.import_module(name)
@@ -21,9 +24,9 @@ def _import_bundled(*names):
     return importlib.import_module(names[0])
 
 
-def openvdb():
+def openvdb() -> ModuleType:
     return _import_bundled("openvdb", "pyopenvdb")
 
 
-def openimageio():
+def openimageio() -> ModuleType:
     return _import_bundled("OpenImageIO")

@@ -5,19 +5,27 @@ frame (linear, smoothstep, or held constant), before the first key it is the
 first map, after the last the last.  The wind carries the map: at a shift s
 (wind x elapsed time) the coverage at x is the map's value at x - s.
 """
+from __future__ import annotations
+
 import functools
 import os
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import maps, noise
+
+if TYPE_CHECKING:
+    from .sky import Coverage, CoverageKey, Domain
+
 
 
 class CoverageError(ValueError):
     pass
 
 
-def _procedural(cov, domain, seed, stream, shift):
+def _procedural(cov: Coverage, domain: Domain, seed: int, stream: int, shift: tuple[float, float]) -> np.ndarray:
     """Perlin fBm over x-y, thresholded so that about ``amount`` of the plane is covered."""
     xs, ys = maps.column_centres(domain)
     gx, gy = np.meshgrid((xs - shift[0]) / cov.scale_m, (ys - shift[1]) / cov.scale_m, indexing="ij")
@@ -38,22 +46,22 @@ def _procedural(cov, domain, seed, stream, shift):
 
 
 @functools.lru_cache(maxsize=64)
-def _read(path, channel, mtime_ns):
+def _read(path: str, channel: int, mtime_ns: int) -> np.ndarray:
     image = maps.read_image(path, channel)
     image.setflags(write=False)
     return image
 
 
-def read_map(path, channel=0):
+def read_map(path: Path, channel: int = 0) -> np.ndarray:
     """A coverage image file as a 2-D array (cached while the file is unchanged)."""
     return _read(str(path), channel, os.stat(path).st_mtime_ns)
 
 
-def _key_map(key, channel):
+def _key_map(key: CoverageKey, channel: int) -> np.ndarray:
     return read_map(key.image, channel) if key.array is None else np.asarray(key.array, np.float64)
 
 
-def key_weights(keys, frame, interpolation="linear"):
+def key_weights(keys: list[CoverageKey], frame: float, interpolation: str = "linear") -> tuple[int, int, float]:
     """The keys around ``frame`` and the weight of the second: (i, j, w) with map = (1 - w) K_i + w K_j."""
     frames = [k.frame for k in keys]
     if frame <= frames[0]:
@@ -70,7 +78,7 @@ def key_weights(keys, frame, interpolation="linear"):
     return i, j, t
 
 
-def keyed_map(cov, frame):
+def keyed_map(cov: Coverage, frame: float) -> np.ndarray:
     """The coverage map of keyed coverage at a frame (before the wind moves it)."""
     if not cov.keys:
         raise CoverageError("keyed coverage has no keys")
@@ -88,11 +96,11 @@ def keyed_map(cov, frame):
     return a if w == 0.0 else (1.0 - w) * a + w * _key_map(cov.keys[j], cov.channel)
 
 
-def _label(key):
+def _label(key: CoverageKey) -> str:
     return str(key.image) if key.array is None else f"array at frame {key.frame:g}"
 
 
-def _map_of(cov, frame):
+def _map_of(cov: Coverage, frame: float) -> tuple[np.ndarray, str]:
     if cov.source == "image":
         return read_map(cov.image, cov.channel), str(cov.image)
     if cov.source == "array":
@@ -100,7 +108,8 @@ def _map_of(cov, frame):
     return keyed_map(cov, frame), f"keys at frame {frame:g}"
 
 
-def sample(cov, domain, seed=0, stream=0, warnings=None, frame=0.0, shift=(0.0, 0.0)):
+def sample(cov: Coverage, domain: Domain, seed: int = 0, stream: int = 0, warnings: list[str] | None = None,
+           frame: float = 0.0, shift: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """Coverage of one genre at voxel columns, shape (nx, ny), float32 in [0, 1].
 
     ``frame`` picks between keys; ``shift`` (m) is how far the wind has carried the map.  Values outside

@@ -26,13 +26,18 @@ mu rises linearly from mu_bottom at the base to mu_top at the top.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
 from . import genres, noise, streams
 from .grid import BRICK
+
+if TYPE_CHECKING:
+    from .grid import VoxelGrid
+    from .sky import Domain
+
 
 MAX_OCTAVES = 8
 N_STREAMS = 5
@@ -46,7 +51,7 @@ _ORDER = ("base_m", "top_m", "waist_m", "waist_radius_m", "base_radius_m", "anvi
 assert genres.parameter_names("cumulonimbus") == _ORDER, "cumulonimbus.py disagrees with its parameter file"
 
 
-def check(params):
+def check(params: dict[str, float]) -> None:
     """Reject degenerate hyperboloids with a message that says what to change."""
     p = params
     if not p["top_m"] > p["base_m"] + 100.0:
@@ -80,7 +85,7 @@ def offsets_for(seed: int, number: int, cell: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def profile_radius(z, prm):
+def profile_radius(z: float, prm: np.ndarray) -> float:
     """Radius of the hyperboloid at altitude z (before distortion)."""
     a = prm[WAIST_R]
     zw = prm[WAIST]
@@ -94,7 +99,7 @@ def profile_radius(z, prm):
     return a * math.sqrt(1.0 + t * t)
 
 
-def reach(params, upper_wind):
+def reach(params: dict[str, float], upper_wind: tuple[float, float]) -> tuple[float, np.ndarray]:
     """Horizontal half-width (m) beyond the axis that the cell can reach, and its downwind shift (m)."""
     p = params
     radius = max(p["base_radius_m"], p["anvil_radius_m"] * p["corolla_factor"]) + p["distortion_m"] + p["edge_m"]
@@ -103,7 +108,8 @@ def reach(params, upper_wind):
 
 
 @njit(cache=True)
-def cell_density(x, y, z, cx, cy, ux, uy, prm, off):
+def cell_density(x: float, y: float, z: float, cx: float, cy: float, ux: float, uy: float, prm: np.ndarray,
+                 off: np.ndarray) -> tuple[float, float]:
     """(sigma / coverage, mu) of one cell at p; z is already terrain-corrected."""
     base, top = prm[BASE], prm[TOP]
     if z < base or z > top:
@@ -153,7 +159,7 @@ def cell_density(x, y, z, cx, cy, ux, uy, prm, off):
 
 
 @njit(cache=True)
-def term(x, y, z, cov, cells, c):
+def term(x: float, y: float, z: float, cov: float, cells: Cells, c: int) -> tuple[float, float]:
     """Cell c's part of F_cb at p (z already terrain-corrected): (sigma, sigma * mu), with coverage cov."""
     sx, sy = cells.shifts[c, 0], cells.shifts[c, 1]
     s, mu = cell_density(x, y, z, cells.centres[c, 0] - sx, cells.centres[c, 1] - sy, cells.upper_wind[0],
@@ -164,7 +170,8 @@ def term(x, y, z, cov, cells, c):
 
 
 @njit(parallel=True, cache=True)
-def evaluate_bricks(origins, cells, zoff, grid, out_sigma, out_smu):
+def evaluate_bricks(origins: np.ndarray, cells: Cells, zoff: np.ndarray, grid: VoxelGrid, out_sigma: np.ndarray,
+                    out_smu: np.ndarray) -> None:
     """Add the cells' sigma and sigma * mu into bricks (B, 8, 8, 8): ``cells`` a Cells, zoff (nx, ny) the
     filtered terrain, ``grid`` a VoxelGrid."""
     x0, y0, z0, h, nx, ny, nz = grid
@@ -201,7 +208,8 @@ def evaluate_bricks(origins, cells, zoff, grid, out_sigma, out_smu):
                         out_smu[b, i, j, k] += s_mu
 
 
-def cell_boxes(params_list, centres, upper_wind, zoff_range):
+def cell_boxes(params_list: list[dict[str, float]], centres: list[tuple[float, float]], upper_wind: tuple[float, float],
+               zoff_range: tuple[float, float]) -> np.ndarray:
     """World bounds of each cell, for brick culling (conservative)."""
     boxes = []
     for p, (cx, cy) in zip(params_list, centres):
@@ -213,7 +221,8 @@ def cell_boxes(params_list, centres, upper_wind, zoff_range):
     return np.array(boxes, np.float64).reshape(-1, 6)
 
 
-def cells_from_coverage(coverage, domain, min_distance_m, max_cells=8, threshold=0.5):
+def cells_from_coverage(coverage: np.ndarray, domain: Domain, min_distance_m: float, max_cells: int = 8,
+                        threshold: float = 0.5) -> list[tuple[float, float]]:
     """Cell centres at the peaks of a coverage map (nx, ny), at least ``min_distance_m`` apart."""
     xs = domain.x[0] + (np.arange(coverage.shape[0]) + 0.5) * domain.voxel_size
     ys = domain.y[0] + (np.arange(coverage.shape[1]) + 0.5) * domain.voxel_size

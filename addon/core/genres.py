@@ -5,6 +5,8 @@ order of a layer genre's parameters; ``genres.toml`` gives each genre's and
 species' defaults.  The same tables back the sky file, the command line and
 the Blender properties.
 """
+from __future__ import annotations
+
 import functools
 import tomllib
 from dataclasses import dataclass
@@ -37,7 +39,7 @@ class ParameterSpec:
     integer: bool
     doc: str
 
-    def check(self, value, where):
+    def check(self, value: float, where: str) -> float:
         """Return ``value`` as the parameter's type, or raise ValueError naming ``where``."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"{where}: must be a number, got {value!r}")
@@ -60,12 +62,12 @@ class GenreDefaults:
 KINDS = ("layer", "cumulonimbus")
 
 
-def kind_of(genre):
+def kind_of(genre: str) -> str:
     return "cumulonimbus" if genre == "cumulonimbus" else "layer"
 
 
 @functools.cache
-def parameter_specs(kind="layer"):
+def parameter_specs(kind: str = "layer") -> tuple[ParameterSpec, ...]:
     """The ordered parameter schema of a density-function kind, as a tuple of ParameterSpec."""
     with open(DATA_DIR / f"{kind}_parameters.toml", "rb") as f:
         table = tomllib.load(f)
@@ -76,12 +78,12 @@ def parameter_specs(kind="layer"):
 
 
 @functools.cache
-def parameter_names(kind="layer"):
+def parameter_names(kind: str = "layer") -> tuple[str, ...]:
     return tuple(spec.name for spec in parameter_specs(kind))
 
 
 @functools.cache
-def modelled_genres():
+def modelled_genres() -> dict[str, GenreDefaults]:
     """Genres with a density model in this version: name -> GenreDefaults."""
     with open(DATA_DIR / "genres.toml", "rb") as f:
         table = tomllib.load(f)
@@ -101,25 +103,25 @@ def modelled_genres():
     return out
 
 
-def defaults(genre, species=None):
+def defaults(genre: str, species: str | None = None) -> dict[str, float]:
     """Default parameters of a genre (and species) as a dict."""
     g = modelled_genres()[genre]
     return dict(g.species[g.default_species if species is None else species])
 
 
-def pack(params, kind="layer"):
+def pack(params: dict[str, float], kind: str = "layer") -> np.ndarray:
     """A parameter dict as the float64 vector the kernels read, in schema order."""
     return np.array([float(params[name]) for name in parameter_names(kind)], np.float64)
 
 
-def band(params):
+def band(params: dict[str, float]) -> tuple[float, float]:
     """Lowest and highest altitude (m) a layer genre can reach before terrain offset."""
     low = params["base_m"] - params["base_jitter_m"]
     high = params["base_m"] + params["base_jitter_m"] + params["thickness_m"] * (1.0 + params["top_jitter"])
     return low, high
 
 
-def noise_number(genre, species):
+def noise_number(genre: str, species: str) -> int:
     """The number that seeds a genre's noises: stable, distinct for each genre and species."""
     g = modelled_genres()[genre]
     return g.number * 4 + GENRE_SPECIES[genre].index(species)

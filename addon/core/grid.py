@@ -2,7 +2,11 @@
 (x0 + (i + 0.5) voxel, y0 + (j + 0.5) voxel, z0 + (k + 0.5) voxel)."""
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
+
+if TYPE_CHECKING:
+    from .sky import Domain
+
 
 BRICK = 8   # voxels along each side of a brick: a VDB leaf node
 
@@ -17,7 +21,7 @@ class VoxelGrid(NamedTuple):
     nz: int
 
 
-def of_domain(domain) -> VoxelGrid:
+def of_domain(domain: Domain) -> VoxelGrid:
     """The grid of a ``sky.Domain``."""
     nx, ny, nz = domain.shape()
     return VoxelGrid(float(domain.x[0]), float(domain.y[0]), float(domain.z[0]), float(domain.voxel_size),

@@ -1,14 +1,29 @@
-"""Linear interpolation on regular grids, one helper per dimension, for the kernels.
+"""Linear interpolation on regular grids: one helper per dimension for the kernels, and the clamped cell lookup
+that the vectorised (numpy) resamplers share.
 
 Fractional indices u (and v, w) are clamped to the grid: beyond the first or last node the edge value holds.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
 from numba import njit
+
+if TYPE_CHECKING:
+    from .grid import VoxelGrid
+
+
+def clamped_cells(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For fractional indices u on n nodes, clamped to [0, n - 1]: the lower and upper nodes and the weight of
+    the upper one (numpy arrays; ``_cell`` is the kernels' scalar form)."""
+    u = np.clip(u, 0.0, n - 1.0)
+    i0 = np.minimum(np.floor(u).astype(np.int64), n - 2 if n > 1 else 0)
+    return i0, np.minimum(i0 + 1, n - 1), u - i0
 
 
 @njit(inline="always", cache=True)
-def _cell(u, n):
+def _cell(u: float, n: int) -> tuple[int, int, float]:
     """Lower node and weight of a fractional index u on n nodes, clamped to [0, n - 1]."""
     u = min(max(u, 0.0), n - 1.0)
     i0 = min(int(u), max(n - 2, 0))
@@ -16,7 +31,7 @@ def _cell(u, n):
 
 
 @njit(cache=True)
-def bilinear(field, u, v):
+def bilinear(field: np.ndarray, u: float, v: float) -> float:
     """field[u, v] of a 2-D array, bilinear."""
     i0, i1, ti = _cell(u, field.shape[0])
     j0, j1, tj = _cell(v, field.shape[1])
@@ -25,7 +40,7 @@ def bilinear(field, u, v):
 
 
 @njit(cache=True)
-def trilinear(field, u, v, w):
+def trilinear(field: np.ndarray, u: float, v: float, w: float) -> float:
     """field[u, v, w] of a 3-D array, trilinear."""
     i0, i1, ti = _cell(u, field.shape[0])
     j0, j1, tj = _cell(v, field.shape[1])
@@ -38,7 +53,7 @@ def trilinear(field, u, v, w):
 
 
 @njit(cache=True)
-def bilinear_columns(field, grid, x, y):
+def bilinear_columns(field: np.ndarray, grid: VoxelGrid, x: float, y: float) -> float:
     """A per-column field (nx, ny) of a VoxelGrid at world (x, y), between column centres; -1 outside the grid."""
     if x < grid.x0 or y < grid.y0 or x > grid.x0 + grid.nx * grid.voxel or y > grid.y0 + grid.ny * grid.voxel:
         return -1.0

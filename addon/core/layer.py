@@ -24,13 +24,16 @@ are summed in a fixed order, and mu is the sigma-weighted mean of theirs.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
 from . import genres, noise, streams
 from .grid import BRICK
+
+if TYPE_CHECKING:
+    from .grid import VoxelGrid
 
 MAX_OCTAVES = 8
 N_STREAMS = 6
@@ -68,7 +71,7 @@ def offsets_for(seed: int, genre_number: int) -> np.ndarray:
 
 
 @njit(inline="always", cache=True)
-def _smoothstep(e0, e1, x):
+def _smoothstep(e0: float, e1: float, x: float) -> float:
     if e1 <= e0:
         return 1.0 if x >= e1 else 0.0
     t = min(1.0, max(0.0, (x - e0) / (e1 - e0)))
@@ -76,7 +79,7 @@ def _smoothstep(e0, e1, x):
 
 
 @njit(cache=True)
-def column_bounds(x, y, zoff, prm, off):
+def column_bounds(x: float, y: float, zoff: float, prm: np.ndarray, off: np.ndarray) -> tuple[float, float]:
     """Base altitude and thickness of the layer above column (x, y), terrain offset included."""
     u = x / prm[JITTER_SCALE]
     v = y / prm[JITTER_SCALE]
@@ -88,7 +91,8 @@ def column_bounds(x, y, zoff, prm, off):
 
 
 @njit(inline="always", cache=True)
-def _mix_noise(x, y, z, octaves, worley_weight, perlin_offsets, worley_offsets, invert_worley):
+def _mix_noise(x: float, y: float, z: float, octaves: int, worley_weight: float, perlin_offsets: np.ndarray,
+               worley_offsets: np.ndarray, invert_worley: bool) -> float:
     value = 0.0
     if worley_weight < 1.0:
         value += (1.0 - worley_weight) * noise.fbm_perlin(x, y, z, octaves, LACUNARITY_PERLIN, GAIN_PERLIN,
@@ -100,7 +104,7 @@ def _mix_noise(x, y, z, octaves, worley_weight, perlin_offsets, worley_offsets, 
 
 
 @njit(cache=True)
-def density(x, y, z, h, prm, off):
+def density(x: float, y: float, z: float, h: float, prm: np.ndarray, off: np.ndarray) -> float:
     """Unit density d in [0, 1] of a layer genre at p, given the relative height h in the layer."""
     if h < 0.0 or h > 1.0:
         return 0.0
@@ -130,7 +134,7 @@ def density(x, y, z, h, prm, off):
 
 
 @njit(cache=True)
-def term(x, y, z, h, c, prm, off):
+def term(x: float, y: float, z: float, h: float, c: float, prm: np.ndarray, off: np.ndarray) -> tuple[float, float]:
     """This genre's term of equation 1 at p: (C_t F_t, C_t F_t mu), sigma and sigma * mu, given the coverage c
     and the relative height h in the layer (``column_bounds``)."""
     d = density(x, y, z, h, prm, off)
@@ -141,7 +145,8 @@ def term(x, y, z, h, c, prm, off):
 
 
 @njit(parallel=True, cache=True)
-def evaluate_bricks(origins, masks, layers, zoff, grid, out_sigma, out_smu, skip_columns=True):
+def evaluate_bricks(origins: np.ndarray, masks: np.ndarray, layers: LayerGenres, zoff: np.ndarray, grid: VoxelGrid,
+                    out_sigma: np.ndarray, out_smu: np.ndarray, skip_columns: bool = True) -> None:
     """Add sigma and sigma * mu of the layer genres into bricks of 8^3 voxels (B, 8, 8, 8).
 
     origins (B, 3) voxel index of each brick's first voxel; masks (B, G) which genres to evaluate in each

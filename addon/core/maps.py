@@ -4,14 +4,22 @@ Images are laid over the domain as a map is viewed: the first row is the
 domain's +y edge, the first column its -x edge.  Sampling is bilinear between
 pixel centres, clamped at the edges.
 """
+from __future__ import annotations
+
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import bundled
+from .interpolate import clamped_cells
+
+if TYPE_CHECKING:
+    from .sky import Domain
 
 
-def read_image(path, channel=0):
+
+def read_image(path: str, channel: int = 0) -> np.ndarray:
     """One channel of an image file (PNG, EXR, TIFF, ... or a 2-D ``.npy``) as float64, rows top to bottom."""
     path = Path(path)
     if path.suffix.lower() == ".npy":
@@ -35,20 +43,21 @@ def read_image(path, channel=0):
     return np.asarray(pixels, np.float64).reshape(spec.height, spec.width)
 
 
-def column_centres(domain):
+def column_centres(domain: Domain) -> tuple[np.ndarray, np.ndarray]:
     """x and y of the voxel column centres (1-D arrays)."""
     nx, ny, _ = domain.shape()
     h = domain.voxel_size
     return domain.x[0] + (np.arange(nx) + 0.5) * h, domain.y[0] + (np.arange(ny) + 0.5) * h
 
 
-def sample_over_domain(image, domain):
+def sample_over_domain(image: np.ndarray, domain: Domain) -> np.ndarray:
     """Bilinear samples of a 2-D array laid over the domain, at voxel column centres: shape (nx, ny)."""
     xs, ys = column_centres(domain)
     return sample_map(image, domain.x, domain.y, xs, ys)
 
 
-def sample_map(image, extent_x, extent_y, xs, ys, outside="zero"):
+def sample_map(image: np.ndarray, extent_x: tuple[float, float], extent_y: tuple[float, float], xs: np.ndarray,
+               ys: np.ndarray, outside: str = "zero") -> np.ndarray:
     """Bilinear samples of a 2-D array laid over ``extent_x`` x ``extent_y`` (metres) at the grid xs x ys.
 
     Inside the extent, samples within half a pixel of the edge take the edge pixels; beyond it they are 0
@@ -63,8 +72,8 @@ def sample_map(image, extent_x, extent_y, xs, ys, outside="zero"):
         r0, fv = _wrapped(v, rows)
         c1, r1 = (c0 + 1) % cols, (r0 + 1) % rows
     else:
-        c0, c1, fu = _clamped(u, cols)
-        r0, r1, fv = _clamped(v, rows)
+        c0, c1, fu = clamped_cells(u, cols)
+        r0, r1, fv = clamped_cells(v, rows)
     fu, fv = fu[:, None], fv[None, :]
     top = image[r0[None, :], c0[:, None]] * (1 - fu) + image[r0[None, :], c1[:, None]] * fu
     bottom = image[r1[None, :], c0[:, None]] * (1 - fu) + image[r1[None, :], c1[:, None]] * fu
@@ -76,18 +85,12 @@ def sample_map(image, extent_x, extent_y, xs, ys, outside="zero"):
     return out
 
 
-def _clamped(u, n):
-    u = np.clip(u, 0.0, n - 1.0)
-    i0 = np.minimum(np.floor(u).astype(np.int64), n - 2 if n > 1 else 0)
-    return i0, np.minimum(i0 + 1, n - 1), u - i0
-
-
-def _wrapped(u, n):
+def _wrapped(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     i = np.floor(u)
     return i.astype(np.int64) % n, u - i
 
 
-def gaussian_filter(field, sigma_cells):
+def gaussian_filter(field: np.ndarray, sigma_cells: float) -> np.ndarray:
     """Separable Gaussian low-pass of a 2-D array, edges extended; sigma in cells (0: unchanged)."""
     if sigma_cells <= 0:
         return np.array(field, np.float64)

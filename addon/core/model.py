@@ -11,7 +11,7 @@ and terrain, which the model defines per voxel column, are interpolated bilinear
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -19,6 +19,10 @@ from numba import njit
 from . import cumulonimbus, layer
 from .grid import VoxelGrid, of_domain
 from .interpolate import bilinear_columns
+
+if TYPE_CHECKING:
+    from .bake import BakePlan
+
 
 
 class Model(NamedTuple):
@@ -44,7 +48,7 @@ class Model(NamedTuple):
     upper_wind: np.ndarray
 
 
-def of_plan(plan) -> Model:
+def of_plan(plan: BakePlan) -> Model:
     """The model of a bake plan (``core.bake.plan``)."""
     if plan.cells is not None:
         cells = plan.cells.record(plan.sky.wind.upper_velocity)
@@ -58,18 +62,18 @@ def of_plan(plan) -> Model:
 
 
 @njit(inline="always", cache=True)
-def _grid(m):
+def _grid(m: Model) -> VoxelGrid:
     return VoxelGrid(m.x0, m.y0, m.z0, m.voxel, m.nx, m.ny, m.nz)
 
 
 @njit(inline="always", cache=True)
-def _cells(m):
+def _cells(m: Model) -> cumulonimbus.Cells:
     return cumulonimbus.Cells(m.cell_params, m.cell_centres, m.cell_offsets, m.cell_boxes, m.cell_shifts,
                               m.cell_coverage, m.upper_wind)
 
 
 @njit(inline="always", cache=True)
-def ambient_modulation(sigma, sigma_mu):
+def ambient_modulation(sigma: float, sigma_mu: float) -> float:
     """mu from the accumulated sigma and sigma * mu of the terms: their sigma-weighted mean, in [0, 1]."""
     if sigma > 0.0:
         return min(1.0, max(0.0, sigma_mu / sigma))
@@ -77,14 +81,14 @@ def ambient_modulation(sigma, sigma_mu):
 
 
 @njit(cache=True)
-def finish_mu(sigma, sigma_mu):
+def finish_mu(sigma: np.ndarray, sigma_mu: np.ndarray) -> None:
     """In place over flat arrays: sigma * mu becomes mu."""
     for n in range(sigma.shape[0]):
         sigma_mu[n] = ambient_modulation(sigma[n], sigma_mu[n])
 
 
 @njit(cache=True)
-def F(model, x, y, z):
+def F(model: Model, x: float, y: float, z: float) -> tuple[float, float]:
     """(sigma, mu) of the model at a world point (0, 0 outside the domain)."""
     g = _grid(model)
     if (x < g.x0 or y < g.y0 or z < g.z0 or x > g.x0 + g.nx * g.voxel or y > g.y0 + g.ny * g.voxel

@@ -11,7 +11,10 @@ Everything here is compiled with numba; the ``*_points`` functions are the
 vectorised entry points over arrays of points.  Each point is evaluated
 independently, so results are bit-identical whatever the thread count.
 """
+from __future__ import annotations
+
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit, prange
@@ -23,12 +26,12 @@ _INV_2POW31 = 1.0 / 2147483648.0
 
 
 @njit(inline="always", cache=True)
-def _rot(x, k):
+def _rot(x: int, k: int) -> int:
     return ((x << k) | (x >> (32 - k))) & _M32
 
 
 @njit(inline="always", cache=True)
-def _final(a, b, c):
+def _final(a: int, b: int, c: int) -> int:
     c ^= b
     c = (c - _rot(b, 14)) & _M32
     a ^= c
@@ -47,7 +50,7 @@ def _final(a, b, c):
 
 
 @njit(inline="always", cache=True)
-def _mix(a, b, c):
+def _mix(a: int, b: int, c: int) -> tuple[int, int, int]:
     a = (a - c) & _M32
     a ^= _rot(c, 4)
     c = (c + b) & _M32
@@ -70,7 +73,7 @@ def _mix(a, b, c):
 
 
 @njit(cache=True)
-def hash_uint3(kx, ky, kz):
+def hash_uint3(kx: int, ky: int, kz: int) -> int:
     """Jenkins lookup3 hash of three 32-bit integers (negative ones wrap)."""
     a = (0xDEADBEEF + (3 << 2) + 13 + (kx & _M32)) & _M32
     b = (0xDEADBEEF + (3 << 2) + 13 + (ky & _M32)) & _M32
@@ -79,7 +82,7 @@ def hash_uint3(kx, ky, kz):
 
 
 @njit(cache=True)
-def hash_uint2(kx, ky):
+def hash_uint2(kx: int, ky: int) -> int:
     """Jenkins lookup3 hash of two 32-bit integers: Blender's hash behind the Random Value node."""
     init = 0xDEADBEEF + (2 << 2) + 13
     a = (init + (kx & _M32)) & _M32
@@ -88,7 +91,7 @@ def hash_uint2(kx, ky):
 
 
 @njit(cache=True)
-def hash_uint4(kx, ky, kz, kw):
+def hash_uint4(kx: int, ky: int, kz: int, kw: int) -> int:
     init = 0xDEADBEEF + (4 << 2) + 13
     a = (init + (kx & _M32)) & _M32
     b = (init + (ky & _M32)) & _M32
@@ -99,12 +102,12 @@ def hash_uint4(kx, ky, kz, kw):
 
 
 @njit(inline="always", cache=True)
-def _fade(t):
+def _fade(t: float) -> float:
     return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 
 
 @njit(inline="always", cache=True)
-def _grad3(h, x, y, z):
+def _grad3(h: int, x: float, y: float, z: float) -> float:
     h &= 15
     u = x if h < 8 else y
     vt = x if (h == 12 or h == 14) else z
@@ -117,12 +120,12 @@ def _grad3(h, x, y, z):
 
 
 @njit(inline="always", cache=True)
-def _lerp(a, b, t):
+def _lerp(a: float, b: float, t: float) -> float:
     return (1.0 - t) * a + t * b
 
 
 @njit(cache=True)
-def _perlin_unscaled(x, y, z):
+def _perlin_unscaled(x: float, y: float, z: float) -> float:
     fx0 = math.floor(x)
     fy0 = math.floor(y)
     fz0 = math.floor(z)
@@ -149,7 +152,7 @@ def _perlin_unscaled(x, y, z):
 
 
 @njit(cache=True)
-def perlin(x, y, z):
+def perlin(x: float, y: float, z: float) -> float:
     """Blender's signed 3-D Perlin noise, roughly in [-1, 1].
 
     Coordinates repeat every 100000 units, as in Blender (C fmod keeps the
@@ -162,18 +165,18 @@ def perlin(x, y, z):
 
 
 @njit(cache=True)
-def noise_texture(x, y, z):
+def noise_texture(x: float, y: float, z: float) -> float:
     """Fac of Blender's Noise Texture (3D, Perlin, Detail 0, Distortion 0, Normalize on), in [0, 1]."""
     return 0.5 * perlin(x, y, z) + 0.5
 
 
 @njit(inline="always", cache=True)
-def _wrap_i32(v):
+def _wrap_i32(v: int) -> int:
     return ((v + 0x80000000) & _M32) - 0x80000000
 
 
 @njit(cache=True)
-def hash_pcg3d_i(x, y, z):
+def hash_pcg3d_i(x: int, y: int, z: int) -> tuple[int, int, int]:
     """Blender's signed-integer PCG 3-D hash (Jarzynski and Olano 2020, as modified for OSL):
     wrap-around int32 arithmetic, arithmetic shift, result masked to 31 bits."""
     x = _wrap_i32(x * 1664525 + 1013904223)
@@ -192,13 +195,13 @@ def hash_pcg3d_i(x, y, z):
 
 
 @njit(inline="always", cache=True)
-def _u31_to_unit(h):
+def _u31_to_unit(h: int) -> float:
     # float(h) / float(0x7FFFFFFF) in float32, where float(0x7FFFFFFF) rounds to 2**31.
     return np.float32(h) * _INV_2POW31
 
 
 @njit(cache=True)
-def worley_f1(x, y, z):
+def worley_f1(x: float, y: float, z: float) -> float:
     """Distance to the nearest feature point, as Blender's Voronoi Texture (3D, F1, Euclidean, Randomness 1).
 
     One feature point per unit cell at cell + hash_pcg3d_i(cell); the 27 cells
@@ -227,13 +230,14 @@ def worley_f1(x, y, z):
 
 
 @njit(cache=True)
-def completed_worley(x, y, z):
+def completed_worley(x: float, y: float, z: float) -> float:
     """The paper's completed Worley noise, 1 - F1 clamped to [0, 1]: billows rather than cells."""
     return min(1.0, max(0.0, 1.0 - worley_f1(x, y, z)))
 
 
 @njit(cache=True)
-def fbm_perlin(x, y, z, octaves, lacunarity, gain, offsets):
+def fbm_perlin(x: float, y: float, z: float, octaves: int, lacunarity: float, gain: float,
+               offsets: np.ndarray) -> float:
     """Normalised fBm of Blender's Noise Texture Fac, in [0, 1].
 
     ``offsets`` is an (octaves, 3) array added to each octave's coordinates so
@@ -252,7 +256,8 @@ def fbm_perlin(x, y, z, octaves, lacunarity, gain, offsets):
 
 
 @njit(cache=True)
-def worley_turbulence(x, y, z, octaves, lacunarity, persistence, offsets):
+def worley_turbulence(x: float, y: float, z: float, octaves: int, lacunarity: float, persistence: float,
+                      offsets: np.ndarray) -> float:
     """Normalised sum of completed Worley octaves (paper Figure 3 uses lacunarity 3, persistence 0.33), in [0, 1]."""
     total = 0.0
     norm = 0.0
@@ -269,7 +274,7 @@ def worley_turbulence(x, y, z, octaves, lacunarity, persistence, offsets):
 # ---------------------------------------------------------------- vectorised entry points
 
 @njit(parallel=True, cache=True)
-def _map_points(points, kind, out):
+def _map_points(points: np.ndarray, kind: int, out: np.ndarray) -> None:
     for n in prange(points.shape[0]):
         x, y, z = points[n, 0], points[n, 1], points[n, 2]
         if kind == 0:
@@ -283,7 +288,8 @@ def _map_points(points, kind, out):
 
 
 @njit(parallel=True, cache=True)
-def _octaves_points(points, kind, octaves, lacunarity, gain, offsets, out):
+def _octaves_points(points: np.ndarray, kind: int, octaves: int, lacunarity: float, gain: float, offsets: np.ndarray,
+                    out: np.ndarray) -> None:
     for n in prange(points.shape[0]):
         x, y, z = points[n, 0], points[n, 1], points[n, 2]
         if kind == 0:
@@ -292,40 +298,40 @@ def _octaves_points(points, kind, octaves, lacunarity, gain, offsets, out):
             out[n] = worley_turbulence(x, y, z, octaves, lacunarity, gain, offsets)
 
 
-def _as_points(points):
+def _as_points(points: np.ndarray) -> np.ndarray:
     pts = np.ascontiguousarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {np.shape(points)}")
     return pts
 
 
-def _map(points, kind):
+def _map(points: np.ndarray, kind: int) -> np.ndarray:
     pts = _as_points(points)
     out = np.empty(pts.shape[0], np.float64)
     _map_points(pts, kind, out)
     return out
 
 
-def perlin_points(points):
+def perlin_points(points: np.ndarray) -> np.ndarray:
     """Signed Perlin noise at each row of an (N, 3) array."""
     return _map(points, 0)
 
 
-def noise_texture_points(points):
+def noise_texture_points(points: np.ndarray) -> np.ndarray:
     """Blender Noise Texture Fac (one octave) at each row of an (N, 3) array."""
     return _map(points, 1)
 
 
-def worley_f1_points(points):
+def worley_f1_points(points: np.ndarray) -> np.ndarray:
     """Blender Voronoi Texture F1 distance at each row of an (N, 3) array."""
     return _map(points, 2)
 
 
-def completed_worley_points(points):
+def completed_worley_points(points: np.ndarray) -> np.ndarray:
     return _map(points, 3)
 
 
-def octave_offsets(seed, stream, octaves):
+def octave_offsets(seed: int, stream: int, octaves: int) -> np.ndarray:
     """Deterministic per-octave coordinate offsets, in [0, 1000) noise units, for a seed and a stream id.
 
     Each is what a Random Value node (Float, 0 to 1000) gives for that Seed and the ID
@@ -338,12 +344,13 @@ def octave_offsets(seed, stream, octaves):
     return out
 
 
-def offset_id(stream, octave, axis):
+def offset_id(stream: int, octave: int, axis: int) -> int:
     """The Random Value ID of one offset component: 16 octaves and 3 axes per stream."""
     return (int(stream) * 16 + int(octave)) * 3 + int(axis)
 
 
-def fbm_perlin_points(points, octaves=4, lacunarity=2.0, gain=0.5, seed=0, stream=0):
+def fbm_perlin_points(points: np.ndarray, octaves: float = 4, lacunarity: float = 2.0, gain: float = 0.5, seed: int = 0,
+                      stream: int = 0) -> np.ndarray:
     _check_octaves(octaves)
     pts = _as_points(points)
     out = np.empty(pts.shape[0], np.float64)
@@ -351,7 +358,8 @@ def fbm_perlin_points(points, octaves=4, lacunarity=2.0, gain=0.5, seed=0, strea
     return out
 
 
-def worley_turbulence_points(points, octaves=3, lacunarity=3.0, persistence=0.33, seed=0, stream=0):
+def worley_turbulence_points(points: np.ndarray, octaves: int = 3, lacunarity: float = 3.0, persistence: float = 0.33,
+                             seed: int = 0, stream: int = 0) -> np.ndarray:
     _check_octaves(octaves)
     pts = _as_points(points)
     out = np.empty(pts.shape[0], np.float64)
@@ -359,18 +367,18 @@ def worley_turbulence_points(points, octaves=3, lacunarity=3.0, persistence=0.33
     return out
 
 
-def _check_octaves(octaves):
+def _check_octaves(octaves: float) -> None:
     if int(octaves) != octaves or not 1 <= octaves <= 12:
         raise ValueError(f"octaves must be an integer from 1 to 12, got {octaves!r}")
 
 
-def brick_points(origin, voxel_size, n=8):
+def brick_points(origin: tuple[float, float, float], voxel_size: float, n: int = 8) -> np.ndarray:
     """Voxel centres of an n^3 brick whose first voxel centre is ``origin``: shape (n^3, 3), x slowest."""
     idx = np.arange(n) * float(voxel_size)
     gx, gy, gz = np.meshgrid(origin[0] + idx, origin[1] + idx, origin[2] + idx, indexing="ij")
     return np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
 
 
-def on_brick(function, origin, voxel_size, n=8, **kw):
+def on_brick(function: Callable, origin: tuple[float, float, float], voxel_size: float, n: int = 8, **kw) -> np.ndarray:
     """Any of the ``*_points`` functions evaluated over a whole brick: shape (n, n, n), indexed [i, j, k]."""
     return function(brick_points(origin, voxel_size, n), **kw).reshape(n, n, n)

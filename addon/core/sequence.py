@@ -4,17 +4,25 @@ Output paths number frames as Blender does: a run of ``#`` is replaced by
 the frame number padded to that many digits (``sky_####.vdb`` -> ``sky_0007.vdb``),
 which is the name pattern Blender's Volume objects play as a sequence.
 """
+from __future__ import annotations
+
 import re
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import bake as bake_mod
 from . import vdb
 
+if TYPE_CHECKING:
+    from .bake import BakeResult
+    from .sky import Sky
+
 _HASHES = re.compile(r"#+")
 
 
-def parse_frames(text):
+def parse_frames(text: str) -> range:
     """``"A-B"`` (inclusive) or ``"A"`` as a range of frames; raises ValueError with the reason."""
     m = re.fullmatch(r"\s*(-?\d+)\s*(?:(?:-|\.\.)\s*(-?\d+)\s*)?", str(text))
     if not m:
@@ -26,7 +34,7 @@ def parse_frames(text):
     return range(first, last + 1)
 
 
-def frame_path(pattern, frame, frame_count=2):
+def frame_path(pattern: str, frame: float, frame_count: int = 2) -> Path:
     """The path of one frame; a pattern without ``#`` is only allowed for a single frame."""
     pattern = str(pattern)
     runs = _HASHES.findall(Path(pattern).name)
@@ -42,23 +50,26 @@ def frame_path(pattern, frame, frame_count=2):
     return parent / _HASHES.sub(number, name)
 
 
-def baked_frames(skies, progress=None, should_cancel=None):
+def baked_frames(skies: list[tuple[float, Sky]], progress: Callable | None = None,
+                 should_cancel: Callable[[], bool] | None = None) -> Iterator[tuple[float, Sky, BakeResult]]:
     """Bake (frame, sky) pairs in order, yielding (frame, sky, result); each genre whose inputs did not change
     is reused from the frame before.  ``progress(fraction, message)`` covers the whole range."""
     cache = bake_mod.BakeCache()
     for n, (frame, sky) in enumerate(skies):
-        def frame_progress(fraction, message, n=n, frame=frame):
+        def frame_progress(fraction: float, message: str, n: int = n, frame: float = frame) -> None:
             if progress is not None:
                 progress((n + fraction) / len(skies), f"frame {frame}: {message}")
         yield frame, sky, bake_mod.bake(sky, progress=frame_progress, should_cancel=should_cancel, cache=cache)
 
 
-def bake_frames(sky, frames, pattern, progress=None, should_cancel=None, on_frame=None):
+def bake_frames(sky: Sky, frames: list[int], pattern: str, progress: Callable | None = None,
+                should_cancel: Callable[[], bool] | None = None, on_frame: Callable | None = None) -> list[dict]:
     """Bake each frame of a sky and write it; see :func:`bake_skies`."""
     return bake_skies([(f, sky.at_frame(f)) for f in frames], pattern, progress, should_cancel, on_frame)
 
 
-def bake_skies(skies, pattern, progress=None, should_cancel=None, on_frame=None):
+def bake_skies(skies: list[tuple[float, Sky]], pattern: str, progress: Callable | None = None,
+               should_cancel: Callable[[], bool] | None = None, on_frame: Callable | None = None) -> list[dict]:
     """Bake (frame, sky) pairs (:func:`baked_frames`) and write each to its numbered path.
 
     ``on_frame(frame, path, result)`` after each write.  Returns a list of per-frame records (frame, path,

@@ -13,6 +13,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,12 +37,12 @@ class Domain:
     z: tuple = (0.0, 4000.0)
     voxel_size: float = 50.0
 
-    def shape(self):
+    def shape(self) -> tuple[int, int, int]:
         """Voxel counts along x, y, z (the domain is rounded up to whole voxels)."""
         return tuple(max(1, math.ceil((hi - lo) / self.voxel_size - 1e-9)) for lo, hi in (self.x, self.y, self.z))
 
     @property
-    def origin(self):
+    def origin(self) -> tuple[float, float, float]:
         return (self.x[0], self.y[0], self.z[0])
 
 
@@ -92,15 +93,15 @@ class GenreLayer:
                                     # constant (Blender integrates keyed winds); None: wind * elapsed time
 
     @property
-    def kind(self):
+    def kind(self) -> str:
         return genre_table.kind_of(self.genre)
 
     @property
-    def number(self):
+    def number(self) -> int:
         return genre_table.noise_number(self.genre, self.species)
 
     @property
-    def coverage_stream(self):
+    def coverage_stream(self) -> int:
         """The noise stream of this genre's procedural coverage."""
         return streams.coverage_stream(self.number)
 
@@ -120,7 +121,7 @@ class Sun:
         return np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
 
     @classmethod
-    def from_direction(cls, direction, **kw) -> Sun:
+    def from_direction(cls, direction: np.ndarray | tuple, **kw) -> Sun:
         """The sun in a direction (any length); the inverse of ``direction``."""
         d = np.asarray(direction, float)
         d = d / np.linalg.norm(d)
@@ -141,14 +142,14 @@ class Animation:
     start_hour: float = 12.0        # hour of the day at frame_start
     hours_per_frame: float = 1.0
 
-    def elapsed_s(self, frame):
+    def elapsed_s(self, frame: float) -> float:
         """Seconds from frame_start to ``frame`` (negative before it)."""
         return (frame - self.frame_start) * self.hours_per_frame * 3600.0
 
-    def hour(self, frame):
+    def hour(self, frame: float) -> float:
         return self.start_hour + (frame - self.frame_start) * self.hours_per_frame
 
-    def frame_at_hour(self, hour):
+    def frame_at_hour(self, hour: float) -> float:
         return self.frame_start + (hour - self.start_hour) / self.hours_per_frame
 
 
@@ -179,7 +180,7 @@ class Terrain:
         return heights
 
 
-def euler_xyz(degrees) -> np.ndarray:
+def euler_xyz(degrees: tuple[float, float, float]) -> np.ndarray:
     """Blender's XYZ Euler rotation (degrees) as a 3x3 matrix."""
     x, y, z = (math.radians(a) for a in degrees)
     rx = np.array([[1, 0, 0], [0, math.cos(x), -math.sin(x)], [0, math.sin(x), math.cos(x)]])
@@ -188,7 +189,7 @@ def euler_xyz(degrees) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def look_at_rotation(position, target) -> np.ndarray:
+def look_at_rotation(position: tuple[float, float, float], target: tuple[float, float, float]) -> np.ndarray:
     """The world-from-camera rotation of a camera at ``position`` looking at ``target``, z up."""
     forward = np.asarray(target, float) - np.asarray(position, float)
     forward /= np.linalg.norm(forward)
@@ -218,7 +219,7 @@ class Camera:
     clip: tuple = (0.0, 1.0e7)           # metres
 
     @classmethod
-    def look_at(cls, position, target, **kw) -> Camera:
+    def look_at(cls, position: tuple[float, float, float], target: tuple[float, float, float], **kw) -> Camera:
         return cls(position=tuple(map(float, position)), target=tuple(map(float, target)), **kw)
 
     def world_rotation(self) -> np.ndarray:
@@ -230,7 +231,7 @@ class Camera:
             return look_at_rotation(self.position or (0.0, 0.0, 0.0), self.target)
         return np.eye(3)
 
-    def for_domain(self, domain) -> Camera:
+    def for_domain(self, domain: Domain) -> Camera:
         """This camera with a sky's defaults filled in: south of the domain, looking at its middle."""
         d = domain
         position = self.position or ((d.x[0] + d.x[1]) / 2, d.y[0] - 0.45 * (d.y[1] - d.y[0]), 300.0)
@@ -277,23 +278,23 @@ class Sky:
     source: Path = None             # the file it came from, if any
 
     @property
-    def current_frame(self):
+    def current_frame(self) -> int:
         return self.animation.frame_start if self.frame is None else self.frame
 
     @property
-    def time_s(self):
+    def time_s(self) -> float:
         """Time of day at the current frame, in seconds after midnight."""
         return self.animation.hour(self.current_frame) * 3600.0
 
-    def at_frame(self, frame):
+    def at_frame(self, frame: float) -> Sky:
         """The same sky at another frame (a shallow copy: genres and maps are shared)."""
         return dataclasses.replace(self, frame=frame)
 
-    def wind_of(self, layer):
+    def wind_of(self, layer: GenreLayer) -> tuple[float, float]:
         """The horizontal wind (m/s) that carries a genre's coverage and clouds."""
         return self.wind.velocity if layer.wind is None else layer.wind
 
-    def shift_of(self, layer):
+    def shift_of(self, layer: GenreLayer) -> tuple[float, float]:
         """How far (m) the wind has carried a genre since frame_start: wind * elapsed time."""
         if layer.shift is not None:
             return tuple(layer.shift)
@@ -301,7 +302,7 @@ class Sky:
         u, v = self.wind_of(layer)
         return (u * elapsed, v * elapsed)
 
-    def layer(self, key):
+    def layer(self, key: str) -> GenreLayer:
         """The genre entry named ``key`` (a genre, or genre_species as in the sky file)."""
         for g in self.genres:
             if g.key == key:
@@ -317,22 +318,23 @@ class Sky:
 class _Table:
     """Typed access to one TOML table that remembers which keys were read."""
 
-    def __init__(self, table, where, base_dir):
+    def __init__(self, table: dict[str, Any], where: str, base_dir: Path) -> None:
         if not isinstance(table, dict):
             raise SkyFileError(f"{where}: must be a table, got {table!r}")
         self.table, self.where, self.base_dir, self.used = table, where, base_dir, set()
 
-    def _name(self, key):
+    def _name(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
-    def _get(self, key, default):
+    def _get(self, key: str, default: Any) -> Any:
         self.used.add(key)
         return self.table.get(key, default)
 
-    def has(self, key):
+    def has(self, key: str) -> bool:
         return key in self.table
 
-    def number(self, key, default, lo=-math.inf, hi=math.inf, integer=False, open_lo=False):
+    def number(self, key: str, default: float, lo: float = -math.inf, hi: float = math.inf, integer: bool = False,
+               open_lo: bool = False) -> float:
         v = self._get(key, default)
         what = "a whole number" if integer else "a number"
         if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
@@ -343,7 +345,8 @@ class _Table:
             raise SkyFileError(f"{self._name(key)}: must be {bounds}, got {v!r}")
         return int(v) if integer else float(v)
 
-    def pair(self, key, default, lo=-math.inf, hi=math.inf, increasing=False):
+    def pair(self, key: str, default: list[float] | None, lo: float = -math.inf, hi: float = math.inf,
+             increasing: bool = False) -> tuple[float, float]:
         v = self._get(key, default)
         if not (isinstance(v, (list, tuple)) and len(v) == 2
                 and all(isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in v)):
@@ -354,13 +357,14 @@ class _Table:
             raise SkyFileError(f"{self._name(key)}: the first value must be below the second, got {v!r}")
         return (float(v[0]), float(v[1]))
 
-    def boolean(self, key, default):
+    def boolean(self, key: str, default: bool) -> bool:
         v = self._get(key, default)
         if not isinstance(v, bool):
             raise SkyFileError(f"{self._name(key)}: must be true or false, got {v!r}")
         return v
 
-    def triple(self, key, default, lo=-math.inf, hi=math.inf):
+    def triple(self, key: str, default: tuple[float, float, float] | None, lo: float = -math.inf,
+               hi: float = math.inf) -> tuple[float, float, float] | None:
         v = self._get(key, default)
         if v is None:
             return None
@@ -371,7 +375,7 @@ class _Table:
             raise SkyFileError(f"{self._name(key)}: values must be from {lo:g} to {hi:g}, got {v!r}")
         return tuple(float(e) for e in v)
 
-    def string(self, key, default, choices=None):
+    def string(self, key: str, default: str | None, choices: tuple[str, ...] | None = None) -> str:
         v = self._get(key, default)
         if not isinstance(v, str):
             raise SkyFileError(f"{self._name(key)}: must be a string, got {v!r}")
@@ -379,7 +383,7 @@ class _Table:
             raise SkyFileError(f"{self._name(key)}: must be one of {', '.join(repr(c) for c in choices)}, got {v!r}")
         return v
 
-    def file(self, key):
+    def file(self, key: str) -> Path:
         v = self.string(key, None) if self.has(key) else None
         if v is None:
             raise SkyFileError(f"{self._name(key)}: a file path is required")
@@ -388,18 +392,18 @@ class _Table:
             raise SkyFileError(f"{self._name(key)}: file not found: {path}")
         return path
 
-    def sub(self, key):
+    def sub(self, key: str) -> _Table:
         self.used.add(key)
         return _Table(self.table.get(key, {}), self._name(key), self.base_dir)
 
-    def done(self, allowed_extra=()):
+    def done(self, allowed_extra: tuple[()] = ()) -> None:
         unknown = sorted(set(self.table) - self.used - set(allowed_extra))
         if unknown:
             known = sorted(self.used | set(allowed_extra))
             raise SkyFileError(f"{self._name(unknown[0])}: unknown key (allowed here: {', '.join(known)})")
 
 
-def load(path):
+def load(path: Path) -> Sky:
     """Read and validate a sky file."""
     path = Path(path)
     try:
@@ -417,7 +421,7 @@ def load(path):
     return sky
 
 
-def from_dict(data, base_dir=Path(".")):
+def from_dict(data: dict[str, Any], base_dir: Path = Path(".")) -> Sky:
     root = _Table(data, "", Path(base_dir))
     sky = Sky(
         name=root.string("name", "sky"),
@@ -448,7 +452,7 @@ def from_dict(data, base_dir=Path(".")):
     return sky
 
 
-def _camera(t):
+def _camera(t: _Table) -> Camera:
     c = Camera(
         type=t.string("type", "perspective", ("perspective", "equirectangular")),
         position=t.triple("position", None, -1e7, 1e7),
@@ -468,7 +472,7 @@ def _camera(t):
     return c
 
 
-def _render(t):
+def _render(t: _Table) -> RenderSpec:
     r = RenderSpec(
         mode=t.string("mode", "full", ("full", "simplified")),
         quality=t.string("quality", "default", ("draft", "default", "high", "reference")),
@@ -484,7 +488,7 @@ def _render(t):
     return r
 
 
-def _domain(t):
+def _domain(t: _Table) -> Domain:
     d = Domain(
         x=t.pair("x", [-5000.0, 5000.0], -1e7, 1e7, increasing=True),
         y=t.pair("y", [-5000.0, 5000.0], -1e7, 1e7, increasing=True),
@@ -495,7 +499,7 @@ def _domain(t):
     return d
 
 
-def _animation(t):
+def _animation(t: _Table) -> Animation:
     a = Animation(frame_start=t.number("frame_start", 1, -1048574, 1048574, integer=True),
                   start_hour=t.number("start_hour", 12.0, -1e6, 1e6),
                   hours_per_frame=t.number("hours_per_frame", 1.0, 0.0, 1e4, open_lo=True))
@@ -504,7 +508,7 @@ def _animation(t):
     return a
 
 
-def _sun(t):
+def _sun(t: _Table) -> Sun:
     s = Sun(
         elevation_deg=t.number("elevation_deg", 35.0, -90.0, 90.0),
         azimuth_deg=t.number("azimuth_deg", 135.0, -360.0, 360.0),
@@ -514,14 +518,14 @@ def _sun(t):
     return s
 
 
-def _wind(t):
+def _wind(t: _Table) -> Wind:
     w = Wind(velocity=t.pair("velocity", [0.0, 0.0], -200.0, 200.0),
              upper_velocity=t.pair("upper_velocity", [0.0, 0.0], -200.0, 200.0))
     t.done()
     return w
 
 
-def _terrain(t):
+def _terrain(t: _Table) -> Terrain:
     source = t.string("source", "none", ("none", "image"))
     terrain = Terrain(source=source,
                       height_range=t.pair("height_range", [0.0, 1000.0], -11000.0, 9000.0),
@@ -532,7 +536,7 @@ def _terrain(t):
     return terrain
 
 
-def _split_key(key, where):
+def _split_key(key: str, where: str) -> tuple[str, str] | tuple[str, None]:
     """A genres table key: 'cumulus' (default species) or 'cumulus_congestus'."""
     if key in genre_table.GENRE_SPECIES:
         return key, None
@@ -544,7 +548,7 @@ def _split_key(key, where):
     raise SkyFileError(f"{where}: unknown genre (allowed: {', '.join(names)})")
 
 
-def _genre(t, key, animation):
+def _genre(t: _Table, key: str, animation: Animation) -> GenreLayer:
     genre, species = _split_key(key, t.where)
     modelled = genre_table.modelled_genres()
     species_names = tuple(modelled[genre].species)
@@ -580,7 +584,7 @@ def _genre(t, key, animation):
     return layer
 
 
-def _coverage(t, animation):
+def _coverage(t: _Table, animation: Animation) -> Coverage:
     if isinstance(t.table.get("coverage"), (int, float)) and not isinstance(t.table.get("coverage"), bool):
         return Coverage(source="constant", value=t.number("coverage", 1.0, 0.0, 1.0))
     c = t.sub("coverage")
@@ -609,7 +613,7 @@ def _coverage(t, animation):
     return cov
 
 
-def _coverage_keys(c, animation):
+def _coverage_keys(c: _Table, animation: Animation) -> list[CoverageKey]:
     """keys = [{frame = 1, image = "a.png"}, {hour = 18.0, image = "b.png"}, ...], in increasing time."""
     entries = c._get("keys", None)
     if not isinstance(entries, list) or not entries:
@@ -627,7 +631,7 @@ def _coverage_keys(c, animation):
     return keys
 
 
-def check_key_order(keys, where):
+def check_key_order(keys: list[CoverageKey], where: str) -> None:
     for a, b in zip(keys, keys[1:]):
         if not b.frame > a.frame:
             raise SkyFileError(f"{where}: frames must increase from key to key, got {a.frame:g} then {b.frame:g}")

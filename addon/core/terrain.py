@@ -1,10 +1,18 @@
 """Terrain elevation e(x, y) under the domain, low-pass filtered as the clouds follow it."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from . import maps
 
+if TYPE_CHECKING:
+    from .sky import Domain, Terrain
 
-def filtered_elevation(terrain, domain):
+
+
+def filtered_elevation(terrain: Terrain, domain: Domain) -> np.ndarray:
     """Filtered terrain elevation (m) at voxel columns, shape (nx, ny); zeros when there is no terrain.
 
     The filter is a Gaussian whose standard deviation is ``filter_radius_m``,

@@ -1,19 +1,29 @@
 """Writing a bake to OpenVDB: grids ``density`` (sigma, 1/m) and ``mu``, world-space metres, atomic."""
+from __future__ import annotations
+
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import bake as bake_mod
 from . import bundled
 
+if TYPE_CHECKING:
+    from .bake import BakeResult
+    from .sky import Sky
+
+
 GENERATOR = "Multigenre Clouds"
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
 
-def metadata(result):
+def metadata(result: BakeResult) -> dict[str, float | str]:
     sky = result.sky
     return {
         "generator": GENERATOR,
@@ -29,7 +39,7 @@ def metadata(result):
     }
 
 
-def _grid(vdb, name, origins, bricks, sky):
+def _grid(vdb: ModuleType, name: str, origins: np.ndarray, bricks: np.ndarray, sky: Sky) -> object:
     grid = vdb.FloatGrid(0.0)
     for (ox, oy, oz), brick in zip(origins, bricks):
         grid.copyFromArray(brick, ijk=(int(ox), int(oy), int(oz)), tolerance=0.0)
@@ -43,7 +53,7 @@ def _grid(vdb, name, origins, bricks, sky):
     return grid
 
 
-def write(result, path, _write=None):
+def write(result: BakeResult, path: Path, _write: Callable | None = None) -> Path:
     """Write ``result`` to ``path`` atomically: a temporary file in the same folder, then a rename.
 
     On any failure the temporary file is removed and an existing ``path`` is left as it was."""
@@ -67,7 +77,8 @@ def write(result, path, _write=None):
     return path
 
 
-def read_dense(path, shape=None):
+def read_dense(path: Path, shape: tuple[int, int, int] | None = None) -> tuple[dict[str, np.ndarray],
+               dict[str, float | str]]:
     """Read ``density`` and ``mu`` back as dense arrays indexed from voxel (0, 0, 0), and the file metadata."""
     vdb = bundled.openvdb()
     grids, meta = vdb.readAll(str(path))

@@ -3,3 +3,5 @@
 ``renderer.render(scene, settings)`` returns linear radiance and passes; the
 Blender RenderEngine and the command line are thin layers over it.
 """
+from __future__ import annotations
+

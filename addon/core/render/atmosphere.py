@@ -4,6 +4,8 @@ Technique", EGSR 2020; the values of its reference implementation's Earth setup)
 
 Coordinates are the model's: metres, z up from sea level; the planet's centre is at (0, 0, -R_ground).
 """
+from __future__ import annotations
+
 import math
 
 import numpy as np
@@ -26,14 +28,14 @@ LUT_HEIGHTS, LUT_ANGLES = 128, 256
 
 
 @njit(cache=True)
-def altitude(x, y, z):
+def altitude(x: float, y: float, z: float) -> float:
     """Height above the ground sphere."""
     zc = z + R_GROUND
     return math.sqrt(x * x + y * y + zc * zc) - R_GROUND
 
 
 @njit(cache=True)
-def ray_sphere(ox, oy, oz, dx, dy, dz, radius):
+def ray_sphere(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float, radius: float) -> tuple[float, float]:
     """Distances (t0, t1) along a unit ray to a sphere about the planet's centre; (inf, inf) if it misses."""
     oz2 = oz + R_GROUND
     b = ox * dx + oy * dy + oz2 * dz
@@ -51,7 +53,7 @@ def ray_sphere(ox, oy, oz, dx, dy, dz, radius):
 
 
 @njit(cache=True)
-def air_at(h):
+def air_at(h: float) -> tuple[tuple[float, float, float], float, tuple[float, float, float]]:
     """The air at height h: Rayleigh scattering (RGB), Mie scattering, extinction (RGB), in 1/m."""
     h = max(h, 0.0)
     dr = math.exp(-h / RAYLEIGH_HEIGHT)
@@ -67,7 +69,7 @@ def air_at(h):
 
 
 @njit(cache=True)
-def coefficients(h, out_scat_r, out_ext):
+def coefficients(h: float, out_scat_r: np.ndarray, out_ext: np.ndarray) -> float:
     """``air_at`` into arrays: Rayleigh scattering into out_scat_r, extinction into out_ext; returns Mie."""
     rayleigh, mie, extinction = air_at(h)
     for c in range(3):
@@ -77,7 +79,8 @@ def coefficients(h, out_scat_r, out_ext):
 
 
 @njit(cache=True)
-def optical_depth(ox, oy, oz, dx, dy, dz, length, steps, out):
+def optical_depth(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float, length: float, steps: int,
+                  out: np.ndarray) -> None:
     """Optical depth (RGB) of the air along a segment, midpoint rule."""
     scat = np.empty(3)
     ext = np.empty(3)
@@ -91,7 +94,8 @@ def optical_depth(ox, oy, oz, dx, dy, dz, length, steps, out):
 
 
 @njit(cache=True)
-def transmittance_to_space(ox, oy, oz, dx, dy, dz, steps, out):
+def transmittance_to_space(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float, steps: int,
+                           out: np.ndarray) -> None:
     """Transmittance of the air from a point towards a direction, to the top of the atmosphere (0 if the ground
     is in the way)."""
     g0, g1 = ray_sphere(ox, oy, oz, dx, dy, dz, R_GROUND)
@@ -109,19 +113,19 @@ def transmittance_to_space(ox, oy, oz, dx, dy, dz, steps, out):
 
 
 @njit(cache=True)
-def _lut_coords(h, mu):
+def _lut_coords(h: float, mu: float) -> tuple[float, float]:
     u = math.sqrt(min(max(h, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (LUT_HEIGHTS - 1)
     v = (min(max(mu, -1.0), 1.0) * 0.5 + 0.5) * (LUT_ANGLES - 1)
     return u, v
 
 
-def transmittance_lut(steps=500):
+def transmittance_lut(steps: int = 500) -> np.ndarray:
     """Sun transmittance T(h, cos zenith), (LUT_HEIGHTS, LUT_ANGLES, 3), by ray marching each entry."""
     return _build_lut(steps)
 
 
 @njit(cache=True)
-def _build_lut(steps):
+def _build_lut(steps: int) -> np.ndarray:
     lut = np.empty((LUT_HEIGHTS, LUT_ANGLES, 3))
     out = np.empty(3)
     for i in range(LUT_HEIGHTS):
@@ -135,7 +139,8 @@ def _build_lut(steps):
 
 
 @njit(cache=True)
-def sun_transmittance(lut, x, y, z, sx, sy, sz):
+def sun_transmittance(lut: np.ndarray, x: float, y: float, z: float, sx: float, sy: float, sz: float) -> tuple[float,
+                      float, float]:
     """Sun transmittance (RGB) at p from the table: height and the cosine between the local vertical and the
     sun."""
     zc = z + R_GROUND
@@ -147,7 +152,8 @@ def sun_transmittance(lut, x, y, z, sx, sy, sz):
 
 
 @njit(cache=True)
-def lut_transmittance(lut, x, y, z, sx, sy, sz, out):
+def lut_transmittance(lut: np.ndarray, x: float, y: float, z: float, sx: float, sy: float, sz: float,
+                      out: np.ndarray) -> None:
     """``sun_transmittance`` into an array."""
     t = sun_transmittance(lut, x, y, z, sx, sy, sz)
     for c in range(3):

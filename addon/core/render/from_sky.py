@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from .. import bake as bake_mod
 from .. import model as model_mod
@@ -9,20 +11,25 @@ from . import phase as ph
 from . import renderer as R
 from . import volumes as vol
 
+if TYPE_CHECKING:
+    from ..sky import Camera, Sky
+    from .renderer import RenderScene, RenderSettings
 
-def camera(sky):
+
+
+def camera(sky: Sky) -> Camera:
     """The sky's camera with its defaults filled in (south of the domain, looking at its middle)."""
     return sky.camera.for_domain(sky.domain)
 
 
-def settings(sky, mode=None, quality=None):
+def settings(sky: Sky, mode: str | None = None, quality: str | None = None) -> RenderSettings:
     r = sky.render
     return R.RenderSettings(mode=mode or r.mode, quality=quality or r.quality,
                             phase=ph.Phase(r.phase, g=r.g, diameter_um=r.droplet_diameter_um),
                             atmosphere=r.atmosphere, ambient=r.ambient, ground_albedo=r.ground_albedo)
 
 
-def scene(sky, progress=None, baked=None, procedural=False):
+def scene(sky: Sky, progress: Callable | None = None, baked: None = None, procedural: bool = False) -> RenderScene:
     """The render scene of a sky; ``baked`` reuses a BakeResult of the same sky.  ``procedural`` also packs
     the model itself, for renders that evaluate it at every sample (``RenderSettings.procedural``)."""
     volumes = []
@@ -38,7 +45,7 @@ def scene(sky, progress=None, baked=None, procedural=False):
     return R.RenderScene(camera(sky), sky.sun, volumes, terrain(sky), model)
 
 
-def terrain(sky):
+def terrain(sky: Sky) -> None:
     """The sky's terrain as a height field for the ground (unfiltered: the clouds follow the filtered one),
     laid over the domain unless the terrain gives its own extent; None without a terrain."""
     t = sky.terrain

@@ -1,12 +1,18 @@
 """Writing renders: linear EXR (radiance, cloud transmittance, depth) or PNG through a view transform."""
+from __future__ import annotations
+
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import bundled
 
+if TYPE_CHECKING:
+    from .renderer import RenderOutput
 
-def view_transform(rgb, exposure_ev=0.0, irradiance=1.0):
+
+def view_transform(rgb: np.ndarray, exposure_ev: float = 0.0, irradiance: float = 1.0) -> np.ndarray:
     """Linear radiance to display sRGB in [0, 1]: a fixed exposure (so frames of an animation match), the ACES
     filmic curve fit of Narkowicz 2015, then the sRGB transfer function."""
     x = np.asarray(rgb, np.float64) * (8.0 / max(irradiance, 1e-12)) * 2.0 ** exposure_ev
@@ -14,7 +20,7 @@ def view_transform(rgb, exposure_ev=0.0, irradiance=1.0):
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
-def write(output, path, exposure_ev=0.0, irradiance=1.0):
+def write(output: RenderOutput, path: Path | str, exposure_ev: float = 0.0, irradiance: float = 1.0) -> Path:
     """Write a RenderOutput: ``.exr`` keeps linear radiance plus the passes; ``.png`` applies the view transform."""
     oiio = bundled.openimageio()
     path = Path(path)

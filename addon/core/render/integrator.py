@@ -12,7 +12,7 @@ work is skipped where sigma = 0.  The kernels take the records of ``records.py``
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -25,6 +25,10 @@ from . import atmosphere as atm
 from . import phase as ph
 from . import volumes as vol
 from .records import Media, Scene
+
+if TYPE_CHECKING:
+    from ..model import Model
+    from ..render.records import Camera, Clouds, Ground, Lighting, Media, Phase, Scene, Settings, ShadowVolume
 
 # Secondary rays stop once the optical depth passes this (transmittance below 1e-6).
 TAU_MAX = 14.0
@@ -66,13 +70,13 @@ IMAGE_CHANNELS = 5
 
 
 @njit(inline="always", cache=True)
-def _point(ray, t):
+def _point(ray: Ray, t: float) -> tuple[float, float, float]:
     o, d = ray.origin, ray.direction
     return o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]
 
 
 @njit(cache=True)
-def camera_ray(camera, width, height, i, j):
+def camera_ray(camera: Camera, width: int, height: int, i: int, j: int) -> tuple[float, float, float]:
     """World direction of pixel (i, j); j = 0 is the bottom row, as in Blender's render result."""
     if camera.equirectangular:
         lon = ((i + 0.5) / width - 0.5) * 2.0 * math.pi
@@ -93,7 +97,8 @@ def camera_ray(camera, width, height, i, j):
 
 
 @njit(cache=True)
-def ray_box(o, d, lo, hi):
+def ray_box(o: tuple[float, float, float], d: tuple[float, float, float], lo: tuple[float, float, float] | np.ndarray,
+            hi: tuple[float, float, float] | np.ndarray) -> tuple[float, float]:
     """Entry and exit distances of a ray and an axis-aligned box ((inf, -inf) when it misses)."""
     t0, t1 = -math.inf, math.inf
     for a in range(3):
@@ -112,21 +117,23 @@ def ray_box(o, d, lo, hi):
     return t0, t1
 
 
-def cloud_values(clouds, model, x, y, z):
+def cloud_values(clouds: Clouds, model: Model | None, x: float, y: float, z: float) -> tuple[float, float]:
     """Cloud sigma and mu at a point: from the model itself (``model`` a core.model.Model), or the grids (None)."""
 
 
 @overload(cloud_values, inline="always")
-def _cloud_values(clouds, model, x, y, z):
+def _cloud_values(clouds, model, x, y, z):  # noqa: ANN001, ANN202
     # Chosen when the kernel is compiled, from the type of ``model``: grid renders carry no test at all
-    # (a run-time test here slowed grid renders by about 40 %).
+    # (a run-time test here slowed grid renders by about 40 %).  No annotations: numba requires this function's
+    # parameters to be exactly those of the implementations it returns.
     if isinstance(model, types.NoneType):
         return lambda clouds, model, x, y, z: vol.sample(clouds, x, y, z)
     return lambda clouds, model, x, y, z: model_mod.F(model, x, y, z)
 
 
 @njit(cache=True)
-def cloud_optical_depth(p, d, clouds, model, step, skip_step):
+def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, float], clouds: Clouds,
+                        model: Model | None, step: float, skip_step: float) -> float:
     """Optical depth of the clouds from p along d, to the edge of the volumes' box."""
     t0, t1 = ray_box(p, d, clouds.box_min, clouds.box_max)
     if t1 <= 0.0 or t0 > t1:
@@ -151,7 +158,7 @@ def cloud_optical_depth(p, d, clouds, model, step, skip_step):
 
 
 @njit(cache=True)
-def shadow_lookup(shadow, x, y, z):
+def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float) -> float:
     """Cloud transmittance towards the sun from the light-space shadow volume (1 outside it, on the sun's side
     or beside it; points beyond it, away from the sun, take the full depth of their column)."""
     nu, nv, nw = shadow.transmittance.shape
@@ -165,7 +172,7 @@ def shadow_lookup(shadow, x, y, z):
 
 
 @njit(parallel=True, cache=True)
-def build_shadow(values, shadow, clouds, model):
+def build_shadow(values: np.ndarray, shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> None:
     """Fill the light-space shadow volume ``values`` (shadow.transmittance itself: numba's parallel loops lose
     writes made through a record's fields): each column is one sun ray, integrated from its sunward end."""
     nu, nv, nw = values.shape
@@ -190,7 +197,8 @@ def build_shadow(values, shadow, clouds, model):
 
 
 @njit(inline="always", cache=True)
-def sun_cloud_transmittance(x, y, z, exact, settings, lighting, shadow, clouds, model):
+def sun_cloud_transmittance(x: float, y: float, z: float, exact: bool, settings: Settings, lighting: Lighting,
+                            shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> float:
     """T_cl(p, sun): an exact secondary ray, or the shadow volume (cloud, air and ground samples each have their
     own setting, ``exact``)."""
     if not settings.clouds or clouds.layout.shape[0] == 0:
@@ -203,7 +211,7 @@ def sun_cloud_transmittance(x, y, z, exact, settings, lighting, shadow, clouds, 
 
 
 @njit(cache=True)
-def air_sun_transmittance(lighting, x, y, z):
+def air_sun_transmittance(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
     """T_atm(p, sun) from the table, which agrees with ray-marched transmittance to about 1e-3
     (tests/test_render.py); every preset uses it."""
     s = lighting.sun_direction
@@ -211,13 +219,13 @@ def air_sun_transmittance(lighting, x, y, z):
 
 
 @njit(cache=True)
-def _air(x, y, z, t, lighting):
+def _air(x: float, y: float, z: float, t: float, lighting: Lighting) -> Air:
     rayleigh, mie, extinction = atm.air_at(atm.altitude(x, y, z))
     return Air(rayleigh, mie, extinction, air_sun_transmittance(lighting, x, y, z), t)
 
 
 @njit(inline="always", cache=True)
-def j_atm_source(c, ray, air, t_cl_sun, lighting):
+def j_atm_source(c: int, ray: Ray, air: Air, t_cl_sun: float, lighting: Lighting) -> float:
     """The integrand of equation 4 (J_atm) at p, channel c, without T(o, p): the air's single scattering of the
     sunlight, sigma_s_atm(p) P_atm(theta) T(p, sun) L_sun_atm, with T(p, sun) = T_atm(p, sun) T_cl(p, sun)
     (``t_cl_sun`` is 1 in simplified mode)."""
@@ -226,14 +234,15 @@ def j_atm_source(c, ray, air, t_cl_sun, lighting):
 
 
 @njit(inline="always", cache=True)
-def j_cl_source(c, ray, sigma_cl, mu, t_cl_sun, lighting):
+def j_cl_source(c: int, ray: Ray, sigma_cl: float, mu: float, t_cl_sun: float, lighting: Lighting) -> float:
     """The integrand of equation 5 (J_cl) at p, channel c, without T(o, p):
     sigma_s_cl(p) (P_cl(theta) T_cl(p, sun) L_sun_cl + mu(p) A)."""
     return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + mu * lighting.ambient[c])
 
 
 @njit(cache=True)
-def step(ray, path, t, dt, in_clouds, settings, lighting, shadow, clouds, model):
+def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: Settings, lighting: Lighting,
+         shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> tuple[Path, float]:
     """One step of equations 4 and 5, from t to t + dt, with the sources at the step's midpoint p:
 
         S_atm = (sigma_s_rayleigh P_rayleigh + sigma_s_mie P_mie) T_atm(p, sun) [T_cl(p, sun), full mode] E_sun
@@ -278,7 +287,7 @@ def step(ray, path, t, dt, in_clouds, settings, lighting, shadow, clouds, model)
 
 
 @njit(inline="always", cache=True)
-def _set(rgb, c, value):
+def _set(rgb: tuple[float, float, float], c: int, value: float) -> tuple[float, float, float]:
     """The RGB tuple with channel c replaced."""
     if c == 0:
         return (value, rgb[1], rgb[2])
@@ -288,7 +297,7 @@ def _set(rgb, c, value):
 
 
 @njit(cache=True)
-def _march_air(ray, path, t0, t1, steps, media):
+def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, media: Media) -> Path:
     """Equation 4 over [t0, t1] in ``steps`` equal steps, outside the clouds' box."""
     if t1 <= t0:
         return path
@@ -300,7 +309,7 @@ def _march_air(ray, path, t0, t1, steps, media):
 
 
 @njit(cache=True)
-def _march_clouds(ray, path, t0, t1, media):
+def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> tuple[Path, float]:
     """Equations 4 and 5 through the clouds' box, skipping empty bricks; returns the path and where the clouds
     became opaque (cloud transmittance below 1/2; inf if never)."""
     settings, lighting, shadow, clouds, model = media
@@ -325,7 +334,7 @@ def _march_clouds(ray, path, t0, t1, media):
 
 
 @njit(cache=True)
-def terrain_height(ground, x, y):
+def terrain_height(ground: Ground, x: float, y: float) -> float:
     """Bilinear terrain height at (x, y); -inf outside the map."""
     if x < ground.x0 or x > ground.x1 or y < ground.y0 or y > ground.y1:
         return -math.inf
@@ -336,7 +345,7 @@ def terrain_height(ground, x, y):
 
 
 @njit(cache=True)
-def terrain_hit(ground, o, d, t_max):
+def terrain_hit(ground: Ground, o: tuple[float, float, float], d: tuple[float, float, float], t_max: float) -> float:
     """First distance where the ray goes below the height field (inf if never before t_max)."""
     if not ground.terrain:
         return math.inf
@@ -369,7 +378,7 @@ def terrain_hit(ground, o, d, t_max):
 
 
 @njit(cache=True)
-def terrain_normal(ground, x, y):
+def terrain_normal(ground: Ground, x: float, y: float) -> tuple[float, float, float]:
     rows, cols = ground.heights.shape
     ex = (ground.x1 - ground.x0) / (cols - 1)
     ey = (ground.y1 - ground.y0) / (rows - 1)
@@ -382,7 +391,8 @@ def terrain_normal(ground, x, y):
 
 
 @njit(cache=True)
-def ground_hit(o, d, t_max, settings, ground):
+def ground_hit(o: tuple[float, float, float], d: tuple[float, float, float], t_max: float, settings: Settings,
+               ground: Ground) -> tuple[float, bool]:
     """Distance to the ground (the planet sphere or the terrain, inf if none) and whether it is the terrain."""
     if not settings.ground:
         return math.inf, False
@@ -395,7 +405,8 @@ def ground_hit(o, d, t_max, settings, ground):
 
 
 @njit(cache=True)
-def ground_radiance(p, on_terrain, media, ground):
+def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Media, ground: Ground) -> tuple[float,
+                    float, float]:
     """R(s): the Lambertian ground at p, lit by the sun through the air and the clouds and by the sky (RGB)."""
     x, y, z = p
     lighting = media.lighting
@@ -417,7 +428,8 @@ def ground_radiance(p, on_terrain, media, ground):
 
 
 @njit(cache=True)
-def trace(o, d, clip, scene, out):
+def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tuple[float, float], scene: Scene,
+          out: np.ndarray) -> float:
     """Equation 3 along one ray: out[0:3] the radiance L, out[3] the clouds' transmittance T_cl.
     Returns the distance to the first surface or to where the clouds became opaque (inf if none)."""
     media, phase = scene.media, scene.phase
@@ -467,7 +479,8 @@ def trace(o, d, clip, scene, out):
 
 
 @njit(parallel=True, cache=True)
-def render_rows(rows, camera, settings, lighting, shadow, ground, clouds, model, phase, image):
+def render_rows(rows: tuple[int, int], camera: Camera, settings: Settings, lighting: Lighting, shadow: ShadowVolume,
+                ground: Ground, clouds: Clouds, model: Model | None, phase: Phase, image: np.ndarray) -> None:
     """Render rows[0]..rows[1]-1 of ``image`` (H, W, IMAGE_CHANNELS), rows bottom to top: the radiance, the
     cloud transmittance and the depth of each pixel (an array, not a record: numba's parallel loops lose writes
     made through a record's fields)."""
@@ -484,7 +497,8 @@ def render_rows(rows, camera, settings, lighting, shadow, ground, clouds, model,
 
 
 @njit(parallel=True, cache=True)
-def sky_radiance(p, directions, settings, lighting, shadow, ground, clouds, phase, out):
+def sky_radiance(p: np.ndarray, directions: np.ndarray, settings: Settings, lighting: Lighting, shadow: ShadowVolume,
+                 ground: Ground, clouds: Clouds, phase: Phase, out: np.ndarray) -> None:
     """Radiance of the clear sky (``settings`` with clouds and sun disc off) from p in many directions: (N, 3)."""
     for n in prange(directions.shape[0]):
         scene = Scene(Media(settings, lighting, shadow, clouds, None), ground, phase)

@@ -13,6 +13,8 @@ parameters are fitted functions of the droplet diameter d (5-50 um).  Henyey-Gre
 Cornette-Shanks are options; a table of the exact Lorenz-Mie phase function of a cloud droplet size distribution,
 computed with miepython, is the accuracy reference.
 """
+from __future__ import annotations
+
 import hashlib
 import math
 
@@ -31,30 +33,30 @@ KIND_NAMES = dict(zip(PHASE_FUNCTIONS, (ISOTROPIC, HENYEY_GREENSTEIN, TWO_LOBE_H
 
 
 @njit(cache=True)
-def henyey_greenstein(mu, g):
+def henyey_greenstein(mu: float, g: float) -> float:
     denom = 1.0 + g * g - 2.0 * g * mu
     return (1.0 - g * g) * INV_4PI / (denom * math.sqrt(denom))
 
 
 @njit(cache=True)
-def cornette_shanks(mu, g):
+def cornette_shanks(mu: float, g: float) -> float:
     denom = 1.0 + g * g - 2.0 * g * mu
     return 3.0 * (1.0 - g * g) * (1.0 + mu * mu) / (8.0 * math.pi * (2.0 + g * g) * denom * math.sqrt(denom))
 
 
 @njit(cache=True)
-def draine(mu, g, alpha):
+def draine(mu: float, g: float, alpha: float) -> float:
     denom = 1.0 + g * g - 2.0 * g * mu
     return ((1.0 - g * g) * (1.0 + alpha * mu * mu)
             / (4.0 * math.pi * (1.0 + alpha * (1.0 + 2.0 * g * g) / 3.0) * denom * math.sqrt(denom)))
 
 
 @njit(cache=True)
-def rayleigh(mu):
+def rayleigh(mu: float) -> float:
     return 3.0 / (16.0 * math.pi) * (1.0 + mu * mu)
 
 
-def jendersie_deon_parameters(diameter_um):
+def jendersie_deon_parameters(diameter_um: float) -> tuple[float, float, float, float]:
     """(g_HG, g_D, alpha, w_D) of the fit, for a droplet diameter in micrometres (valid 5 to 50)."""
     d = float(diameter_um)
     if not 5.0 <= d <= 50.0:
@@ -67,7 +69,7 @@ def jendersie_deon_parameters(diameter_um):
 
 
 @njit(cache=True)
-def _tabulated(mu, cos_table, values):
+def _tabulated(mu: float, cos_table: np.ndarray, values: np.ndarray) -> float:
     # cos_table ascending; linear interpolation in cos(theta).
     n = cos_table.shape[0]
     if mu <= cos_table[0]:
@@ -86,7 +88,7 @@ def _tabulated(mu, cos_table, values):
 
 
 @njit(cache=True)
-def evaluate(kind, prm, cos_table, values, mu):
+def evaluate(kind: int, prm: np.ndarray, cos_table: np.ndarray, values: np.ndarray, mu: float) -> float:
     """Phase function value (1/sr) at cos(theta) = mu."""
     if kind == HENYEY_GREENSTEIN:
         return henyey_greenstein(mu, prm[0])
@@ -106,7 +108,8 @@ def evaluate(kind, prm, cos_table, values, mu):
 class Phase:
     """A phase function as the kernels take it: kind, 4 parameters, and a table (for 'mie')."""
 
-    def __init__(self, name="jendersie_deon", g=0.85, g2=-0.3, weight=0.9, diameter_um=20.0, table=None):
+    def __init__(self, name: str = "jendersie_deon", g: float = 0.85, g2: float = -0.3, weight: float = 0.9,
+                 diameter_um: float = 20.0, table: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         if name not in KIND_NAMES:
             raise ValueError(f"phase function must be one of {', '.join(KIND_NAMES)}, got {name!r}")
         if name in ("henyey_greenstein", "two_lobe_hg", "cornette_shanks") and not -1.0 < g < 1.0:
@@ -124,12 +127,12 @@ class Phase:
         elif name == "mie":
             self.cos_table, self.values = table if table is not None else mie_table()
 
-    def __call__(self, mu):
+    def __call__(self, mu: np.ndarray) -> np.ndarray:
         mu = np.asarray(mu, np.float64)
         return np.vectorize(lambda m: evaluate(self.kind, self.params, self.cos_table, self.values, m))(mu)
 
 
-def sphere_integral(phase, n=200001):
+def sphere_integral(phase: Phase, n: int = 200001) -> float:
     """2 pi * integral of the phase function over cos(theta), by the trapezoid rule on a grid dense near the
     forward peak (mu = 1 - 2 u^2)."""
     u = np.linspace(0.0, 1.0, n)
@@ -140,7 +143,8 @@ def sphere_integral(phase, n=200001):
 
 # ------------------------------------------------------------------ exact Lorenz-Mie reference
 
-def mie_table(r_eff_um=10.0, v_eff=0.1, wavelength_um=0.55, n_water=1.333, n_theta=2400, n_radii=96):
+def mie_table(r_eff_um: float = 10.0, v_eff: float = 0.1, wavelength_um: float = 0.55, n_water: float = 1.333,
+              n_theta: int = 2400, n_radii: int = 96) -> tuple[np.ndarray, np.ndarray]:
     """Phase function of a gamma distribution of water droplets (effective radius and variance, Hansen and Travis
     1974), by Lorenz-Mie theory (miepython), weighted by scattering cross-section; cached on disk.
 

@@ -131,7 +131,7 @@ def no_shadow() -> ShadowVolume:
     return ShadowVolume(np.ones((2, 2, 2), np.float32), np.zeros(3), 1.0, 1.0, np.eye(3))
 
 
-def flat_ground(albedo, sky_irradiance) -> Ground:
+def flat_ground(albedo: np.ndarray, sky_irradiance: np.ndarray) -> Ground:
     """The planet's sphere with no terrain."""
     return Ground(np.asarray(albedo, float), np.asarray(sky_irradiance, float), False, np.zeros((2, 2)), 0.0, 0.0,
                   1.0, 1.0, 0.0, 0.0)

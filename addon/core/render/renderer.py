@@ -8,19 +8,28 @@ import functools
 import math
 import time
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import model as model_mod
 from ..genres import DATA_DIR
 from ..grid import BRICK
+from ..interpolate import clamped_cells
 from ..sky import Camera, Sun, Terrain
 from . import atmosphere as atm
 from . import integrator as it
 from . import phase as ph
 from . import records
 from . import volumes as vol
+
+if TYPE_CHECKING:
+    from ..model import Model
+    from .records import Ground, Lighting, Settings, ShadowVolume
+    from .volumes import PackedVolumes
+
 
 __all__ = ["Camera", "Sun", "Terrain", "RenderSettings", "RenderScene", "RenderOutput", "render"]
 
@@ -29,7 +38,7 @@ MAX_SHADOW_COARSENING = 2.0
 
 
 @functools.cache
-def quality_presets():
+def quality_presets() -> dict[str, dict[str, float | str]]:
     with open(DATA_DIR / "quality.toml", "rb") as f:
         return tomllib.load(f)
 
@@ -48,7 +57,7 @@ class RenderSettings:
     preset_overrides: dict = field(default_factory=dict)   # replace entries of the quality preset (tests, studies)
     procedural: bool = False        # evaluate sigma and mu from the model at every sample, not from the grids
 
-    def preset(self):
+    def preset(self) -> dict[str, float | str]:
         preset = dict(quality_presets()[self.quality])
         unknown = set(self.preset_overrides) - set(preset)
         if unknown:
@@ -56,14 +65,14 @@ class RenderSettings:
         preset.update(self.preset_overrides)
         return preset
 
-    def check(self):
+    def check(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.quality not in quality_presets():
             raise ValueError(f"quality must be one of {', '.join(quality_presets())}, got {self.quality!r}")
 
 
-def ground_record(terrain, albedo, sky_irradiance) -> records.Ground:
+def ground_record(terrain: Terrain | None, albedo: np.ndarray, sky_irradiance: np.ndarray) -> records.Ground:
     """The ground as the kernels take it; a sky's Terrain has its heights laid from the first to the last column
     over ``extent_x``, and likewise rows over y."""
     heights = None if terrain is None else terrain.height_map()
@@ -80,7 +89,7 @@ def ground_record(terrain, albedo, sky_irradiance) -> records.Ground:
                           float(heights.max()) + 1e-3)
 
 
-def camera_record(camera, width, height) -> records.Camera:
+def camera_record(camera: Camera, width: int, height: int) -> records.Camera:
     c = camera
     if c.type not in ("perspective", "equirectangular"):
         raise ValueError(f"camera type must be 'perspective' or 'equirectangular', got {c.type!r}")
@@ -112,14 +121,12 @@ class RenderOutput:
     stats: dict
 
 
-def _upsample(image, width, height):
+def _upsample(image: np.ndarray, width: int, height: int) -> np.ndarray:
     """Bilinear resampling of a (h, w, ...) image to (height, width, ...), pixel centres aligned."""
     h, w = image.shape[:2]
-    y = np.clip((np.arange(height) + 0.5) * h / height - 0.5, 0, h - 1)
-    x = np.clip((np.arange(width) + 0.5) * w / width - 0.5, 0, w - 1)
-    y0, x0 = np.minimum(y.astype(int), h - 2 if h > 1 else 0), np.minimum(x.astype(int), w - 2 if w > 1 else 0)
-    y1, x1 = np.minimum(y0 + 1, h - 1), np.minimum(x0 + 1, w - 1)
-    fy, fx = (y - y0).reshape(-1, 1), (x - x0).reshape(1, -1)
+    y0, y1, fy = clamped_cells((np.arange(height) + 0.5) * h / height - 0.5, h)
+    x0, x1, fx = clamped_cells((np.arange(width) + 0.5) * w / width - 0.5, w)
+    fy, fx = fy.reshape(-1, 1), fx.reshape(1, -1)
     if image.ndim == 3:
         fy, fx = fy[..., None], fx[..., None]
     top = image[y0][:, x0] * (1 - fx) + image[y0][:, x1] * fx
@@ -127,7 +134,9 @@ def _upsample(image, width, height):
     return top * (1 - fy) + bottom * fy
 
 
-def _render_subsampled(scene, settings, width, height, scale, progress, should_cancel, on_tile):
+def _render_subsampled(scene: RenderScene, settings: RenderSettings, width: int, height: int, scale: int,
+                       progress: Callable | None, should_cancel: Callable[[], bool] | None,
+                       on_tile: Callable | None) -> RenderOutput:
     """Render one ray per scale x scale pixels and resample bilinearly (depth: nearest), for fast previews."""
     low = RenderSettings(**{**vars(settings), "preset_overrides": {**settings.preset_overrides, "pixel_step": 1}})
     w, h = -(-width // scale), -(-height // scale)
@@ -144,11 +153,11 @@ def _render_subsampled(scene, settings, width, height, scale, progress, should_c
 
 
 @functools.cache
-def _lut():
+def _lut() -> np.ndarray:
     return atm.transmittance_lut()
 
 
-def fibonacci_directions(n, upper_only=False):
+def fibonacci_directions(n: int, upper_only: bool = False) -> np.ndarray:
     k = np.arange(n) + 0.5
     z = (1.0 - k / n) if upper_only else (1.0 - 2.0 * k / n)
     r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
@@ -159,7 +168,8 @@ def fibonacci_directions(n, upper_only=False):
 SHADOW_KEYS = ("cloud_shadows", "air_shadows", "ground_shadows")
 
 
-def shadow_volume(packed, model, sun, preset):
+def shadow_volume(packed: PackedVolumes, model: Model | None, sun: np.ndarray,
+                  preset: dict[str, float | str]) -> ShadowVolume:
     """The light-space shadow volume of the clouds: cloud transmittance towards the sun on a grid whose columns
     are sun rays (so each column is integrated exactly, with no smearing between columns)."""
     w = np.asarray(sun, float)
@@ -175,7 +185,7 @@ def shadow_volume(packed, model, sun, preset):
     light = corners @ np.stack([u, v, w], axis=1)           # the box's corners in light space
     lo, hi = light.min(axis=0) - cell, light.max(axis=0) + cell
 
-    def dims_for(cell, step):
+    def dims_for(cell: float, step: float) -> list[int]:
         return [int(math.ceil(extent / size)) + 1 for extent, size in zip(hi - lo, (cell, cell, step))]
 
     dims = dims_for(cell, step)
@@ -188,7 +198,8 @@ def shadow_volume(packed, model, sun, preset):
     return shadow
 
 
-def settings_record(settings, preset, packed) -> records.Settings:
+def settings_record(settings: RenderSettings, preset: dict[str, float | str],
+                    packed: PackedVolumes) -> records.Settings:
     for key in SHADOW_KEYS:
         if preset[key] not in ("exact", "volume"):
             raise ValueError(f"quality setting {key} must be 'exact' or 'volume', got {preset[key]!r}")
@@ -211,7 +222,8 @@ def settings_record(settings, preset, packed) -> records.Settings:
         exact_ground_shadow=preset["ground_shadows"] == "exact")
 
 
-def precompute(scene, settings, packed, model, st, preset):
+def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolumes, model: Model | None, st: Settings,
+               preset: dict[str, float | str]) -> tuple[Lighting, ShadowVolume, Ground, Settings]:
     """L_sun^cl, A, the ground's sky irradiance and the shadow volume, for one frame: (Lighting, ShadowVolume,
     Ground, st), ``st`` the settings record, changed where the shadow volume came out too coarse."""
     lut = _lut()
@@ -255,7 +267,7 @@ def precompute(scene, settings, packed, model, st, preset):
     return lighting, shadow, ground_record(terrain, albedo, sky_irradiance), st
 
 
-def _procedural(scene, settings):
+def _procedural(scene: RenderScene, settings: RenderSettings) -> Model | None:
     """The model's pack when the settings ask for it (the grids still say where the clouds are), else None."""
     if not settings.procedural:
         return None
@@ -264,7 +276,9 @@ def _procedural(scene, settings):
     return model_mod.Model(*scene.procedural)
 
 
-def render(scene, settings, width, height, progress=None, should_cancel=None, tile_rows=16, on_tile=None):
+def render(scene: RenderScene, settings: RenderSettings, width: int, height: int, progress: Callable | None = None,
+           should_cancel: Callable[[], bool] | None = None, tile_rows: int = 16,
+           on_tile: Callable | None = None) -> RenderOutput:
     """Render the scene; ``progress(fraction)`` between tiles; ``should_cancel()`` True stops early (the rows not
     rendered stay 0 and stats['cancelled'] is True); ``on_tile(row0, row1, rgb, transmittance, depth)`` sees each
     finished band of rows (rows bottom to top)."""

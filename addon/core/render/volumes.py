@@ -6,6 +6,8 @@ bake result, or from any ``.vdb`` file with a ``density`` grid (``mu`` is option
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -13,6 +15,10 @@ from numba import njit
 from .. import bundled
 from ..grid import BRICK
 from .records import VOLUME_LAYOUT, Clouds
+
+if TYPE_CHECKING:
+    from ..bake import BakeResult
+
 
 SUPER = 4                   # bricks per super-brick along each axis
 
@@ -24,7 +30,7 @@ class CloudVolume:
     index_to_world: np.ndarray  # (4, 4) affine: world = M @ (i, j, k, 1), metres
     name: str = "volume"
 
-    def world_bounds(self):
+    def world_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned world box (min xyz, max xyz) of the voxels, half a voxel beyond the centres."""
         n = np.array(self.sigma.shape, float)
         corners = np.array([[x, y, z, 1.0] for x in (-0.5, n[0] - 0.5) for y in (-0.5, n[1] - 0.5)
@@ -32,15 +38,15 @@ class CloudVolume:
         w = corners @ self.index_to_world.T
         return w[:, :3].min(axis=0), w[:, :3].max(axis=0)
 
-    def min_voxel_size(self):
+    def min_voxel_size(self) -> float:
         return float(np.linalg.norm(self.index_to_world[:3, :3], axis=0).min())
 
-    def axis_voxel_size(self):
+    def axis_voxel_size(self) -> np.ndarray:
         """World extent of one voxel along x, y and z."""
         return np.abs(self.index_to_world[:3, :3]).sum(axis=1)
 
 
-def from_bake(result):
+def from_bake(result: BakeResult) -> CloudVolume:
     sigma, mu = result.dense()
     d = result.sky.domain
     m = np.eye(4)
@@ -49,7 +55,7 @@ def from_bake(result):
     return CloudVolume(np.ascontiguousarray(sigma), np.ascontiguousarray(mu), m, result.sky.name)
 
 
-def from_vdb(path, world_from_file=None, density_scale=1.0):
+def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, density_scale: float = 1.0) -> CloudVolume:
     """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres."""
     vdb = bundled.openvdb()
     grids, _ = vdb.readAll(str(path))
@@ -90,7 +96,7 @@ class PackedVolumes:
     axis_voxel: np.ndarray  # finest voxel extent along each world axis
 
 
-def pack(volumes):
+def pack(volumes: list[CloudVolume]) -> PackedVolumes:
     """The volumes as one Clouds record."""
     sig, mus, occs, layout, inv = [], [], [], [], []
     offset = occ_offset = 0
@@ -130,7 +136,7 @@ def pack(volumes):
     else:
         box_min, box_max, min_voxel, axis_voxel = np.zeros(3), np.zeros(3), 1.0, np.ones(3)
 
-    def cat(parts, dt):
+    def cat(parts: list[np.ndarray], dt: type) -> np.ndarray:
         return np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt)
     clouds = Clouds(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
                     np.array(layout, VOLUME_LAYOUT), np.array(inv, np.float64).reshape(-1, 3, 4),
@@ -139,7 +145,7 @@ def pack(volumes):
 
 
 @njit(inline="always", cache=True)
-def _index(m, x, y, z):
+def _index(m: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, float]:
     """Fractional voxel index of a world point, through one volume's world-to-index transform."""
     return (m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3],
             m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3],
@@ -147,7 +153,7 @@ def _index(m, x, y, z):
 
 
 @njit(cache=True)
-def sample(clouds, x, y, z):
+def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
     """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside)."""
     total = 0.0
     weighted = 0.0
@@ -177,7 +183,7 @@ def sample(clouds, x, y, z):
 
 
 @njit(inline="always", cache=True)
-def _axis_exit(f, g, n, cell):
+def _axis_exit(f: float, g: float, n: int, cell: int) -> float:
     """Index distance (in cells) to leave the current cell along one axis, moving with sign(g)."""
     if g > 1e-300:
         return (cell + 1) - f
@@ -187,7 +193,7 @@ def _axis_exit(f, g, n, cell):
 
 
 @njit(cache=True)
-def brick_skip(clouds, x, y, z, dx, dy, dz):
+def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float) -> tuple[bool, float]:
     """Whether any volume's brick at a world point holds cloud; if none does, the distance along d to the nearest
     brick boundary (or volume entry) of any volume, which the march can skip without missing a cloud."""
     skip = np.inf
@@ -234,7 +240,7 @@ def brick_skip(clouds, x, y, z, dx, dy, dz):
 
 
 @njit(cache=True)
-def occupied(clouds, x, y, z):
+def occupied(clouds: Clouds, x: float, y: float, z: float) -> bool:
     """Whether any volume's brick at a world point holds cloud."""
     for k in range(clouds.layout.shape[0]):
         fi, fj, fk = _index(clouds.world_to_index[k], x, y, z)
