@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .core import atomic, sequence
 from .core import bake as bake_mod
-from .core import sequence
 from .core import sky as sky_mod
 
 
@@ -116,6 +116,7 @@ def parser():
 
 
 def main(argv=None):
+    atomic.terminate_cleanly()
     p = parser()
     args = p.parse_args(argv)
     if args.command is None:

@@ -85,7 +85,9 @@ def test_error_decreases_as_the_step_shrinks():
     sun = R.Sun(ELEVATION, 30.0)
     expected = _analytic(True)
     errors = []
-    for step in (64.0, 16.0, 4.0, 1.0):         # in voxels of 2 m
+    # In voxels of 2 m.  The midpoint rule is not monotone in the step where a step straddles the slab's 2 m face
+    # ramp (at 4 voxels its midpoint falls on the ramp's foot), so the steps halve from 64 to 16, then drop to 1.
+    for step in (64.0, 32.0, 16.0, 1.0):
         settings = clouds_only(quality="reference", phase=ph.Phase("henyey_greenstein", g=G),
                                preset_overrides={"cloud_step_voxels": step})
         rgb, _ = render_centre(vol, camera, sun, settings)
@@ -253,3 +255,22 @@ def test_pixel_step_resamples_a_smooth_image():
     assert coarse.stats["pixel_step"] == 4
     sky = every.rgb[30:]                                   # above the horizon: a smooth gradient
     assert np.abs(coarse.rgb[30:] - sky).max() < 0.05 * sky.max()
+
+
+@pytest.mark.parametrize("n", [1, 4, 64])
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_a_homogeneous_box_has_its_exact_optical_depth_along_each_axis(n, axis):
+    # Trilinear sigma reaches one voxel beyond the outer voxel centres: through the middle of n voxels of
+    # sigma, tau = n sigma h exactly, including the outer half voxels (which the march once left out).
+    h = 50.0
+    sigma = 2.0 / (n * h)
+    s = np.full((n, n, n), sigma, np.float32)
+    m = np.diag([h, h, h, 1.0])
+    m[:3, 3] = 1000.0 + 0.5 * h                       # voxel centres at 1000 + (i + 0.5) h
+    centre = np.full(3, 1000.0 + 0.5 * n * h)
+    eye = centre.copy()
+    eye[axis] -= 5000.0
+    camera = R.Camera.look_at(tuple(eye), tuple(centre), focal_mm=5000.0)
+    settings = clouds_only(quality="reference")
+    out = R.render(R.RenderScene(camera, R.Sun(45.0, 30.0), [V.CloudVolume(s, np.ones_like(s), m)]), settings, 1, 1)
+    assert -math.log(out.transmittance[0, 0]) == pytest.approx(2.0, abs=1e-3)

@@ -97,7 +97,7 @@ def test_file_errors_name_the_file(tmp_path):
     ({"camera": {"type": "fisheye"}}, "camera.type", "'equirectangular'"),
     ({"camera": {"position": [0, 0]}}, "camera.position", "three numbers"),
     ({"camera": {"target": [0, 0, 1], "rotation_deg": [0, 0, 0]}}, "camera", "not both"),
-    ({"camera": {"focal_mm": 0}}, "camera.focal_mm", "above 0"),
+    ({"camera": {"focal_mm": 0}}, "camera.focal_mm", "at least 0.1"),
     ({"render": {"mode": "fast"}}, "render.mode", "'simplified'"),
     ({"render": {"quality": "ultra"}}, "render.quality", "'reference'"),
     ({"render": {"phase": "kokhanovsky"}}, "render.phase", "'jendersie_deon'"),

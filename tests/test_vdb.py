@@ -42,7 +42,8 @@ def test_only_active_leaves_are_written(result, tmp_path):
 
 def test_failed_write_leaves_the_old_file_and_no_partial_one(result, tmp_path):
     target = tmp_path / "sky.vdb"
-    target.write_bytes(b"previous bake")
+    vdb.write(result, target)
+    previous = target.read_bytes()
 
     def failing_write(path, grids, metadata):
         with open(path, "wb") as f:
@@ -51,7 +52,7 @@ def test_failed_write_leaves_the_old_file_and_no_partial_one(result, tmp_path):
 
     with pytest.raises(OSError, match="injected"):
         vdb.write(result, target, _write=failing_write)
-    assert target.read_bytes() == b"previous bake"
+    assert target.read_bytes() == previous
     assert [p.name for p in tmp_path.iterdir()] == ["sky.vdb"]
     fresh = tmp_path / "new.vdb"
     with pytest.raises(OSError):

@@ -40,6 +40,17 @@ def bilinear(field: np.ndarray, u: float, v: float) -> float:
 
 
 @njit(cache=True)
+def bilinear_rgb(field: np.ndarray, u: float, v: float) -> tuple[float, float, float]:
+    """field[u, v, :] of an (n, m, 3) array, bilinear: three channels that share their cell."""
+    i0, i1, ti = _cell(u, field.shape[0])
+    j0, j1, tj = _cell(v, field.shape[1])
+    a, b, c, d = (1.0 - ti) * (1.0 - tj), (1.0 - ti) * tj, ti * (1.0 - tj), ti * tj
+    return (a * field[i0, j0, 0] + b * field[i0, j1, 0] + c * field[i1, j0, 0] + d * field[i1, j1, 0],
+            a * field[i0, j0, 1] + b * field[i0, j1, 1] + c * field[i1, j0, 1] + d * field[i1, j1, 1],
+            a * field[i0, j0, 2] + b * field[i0, j1, 2] + c * field[i1, j0, 2] + d * field[i1, j1, 2])
+
+
+@njit(cache=True)
 def trilinear(field: np.ndarray, u: float, v: float, w: float) -> float:
     """field[u, v, w] of a 3-D array, trilinear."""
     i0, i1, ti = _cell(u, field.shape[0])

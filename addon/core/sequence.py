@@ -74,7 +74,7 @@ def bake_skies(skies: list[tuple[float, Sky]], pattern: str, progress: Callable 
 
     ``on_frame(frame, path, result)`` after each write.  Returns a list of per-frame records (frame, path,
     seconds, parts evaluated and reused)."""
-    paths = [frame_path(pattern, f, len(skies)) for f, _ in skies]
+    paths = [vdb.check_output(frame_path(pattern, f, len(skies))) for f, _ in skies]
     records = []
     for (frame, _, result), path in zip(baked_frames(skies, progress, should_cancel), paths):
         t0 = time.perf_counter()

@@ -458,8 +458,8 @@ def _camera(t: _Table) -> Camera:
         position=t.triple("position", None, -1e7, 1e7),
         target=t.triple("target", None, -1e7, 1e7),
         rotation_deg=t.triple("rotation_deg", None, -3600.0, 3600.0),
-        focal_mm=t.number("focal_mm", 24.0, 0.0, 10000.0, open_lo=True),
-        sensor_mm=t.number("sensor_mm", 36.0, 0.0, 1000.0, open_lo=True),
+        focal_mm=t.number("focal_mm", 24.0, 0.1, 10000.0),
+        sensor_mm=t.number("sensor_mm", 36.0, 0.1, 1000.0),
         sensor_fit=t.string("sensor_fit", "AUTO", ("AUTO", "HORIZONTAL", "VERTICAL")),
         shift=t.pair("shift", [0.0, 0.0], -10.0, 10.0),
         clip=t.pair("clip", [0.0, 1.0e7], 0.0, 1.0e9, increasing=True),
@@ -512,7 +512,7 @@ def _sun(t: _Table) -> Sun:
     s = Sun(
         elevation_deg=t.number("elevation_deg", 35.0, -90.0, 90.0),
         azimuth_deg=t.number("azimuth_deg", 135.0, -360.0, 360.0),
-        irradiance=t.number("irradiance", 1.0, 0.0),
+        irradiance=t.number("irradiance", 1.0, 0.0, 1.0e6),
     )
     t.done()
     return s

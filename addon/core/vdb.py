@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -10,8 +9,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import atomic, bundled
 from . import bake as bake_mod
-from . import bundled
 
 if TYPE_CHECKING:
     from .bake import BakeResult
@@ -19,8 +18,6 @@ if TYPE_CHECKING:
 
 
 GENERATOR = "Multigenre Clouds"
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 def metadata(result: BakeResult) -> dict[str, float | str]:
@@ -53,28 +50,53 @@ def _grid(vdb: ModuleType, name: str, origins: np.ndarray, bricks: np.ndarray, s
     return grid
 
 
-def write(result: BakeResult, path: Path, _write: Callable | None = None) -> Path:
-    """Write ``result`` to ``path`` atomically: a temporary file in the same folder, then a rename.
-
-    On any failure the temporary file is removed and an existing ``path`` is left as it was."""
-    vdb = bundled.openvdb()
+def check_output(path: Path | str) -> Path:
+    """Refuse, before any work, an output that is not a ``.vdb`` name, that would replace a file other than a VDB
+    this add-on wrote, or whose folder cannot be written."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        grids = [_grid(vdb, "density", result.origins, result.sigma, result.sky),
-                 _grid(vdb, "mu", result.origins, result.mu, result.sky)]
-        (_write or vdb.write)(tmp, grids=grids, metadata=metadata(result))
-        del grids
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)       # mkstemp makes it private; the file is for other tools too
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    if path.suffix.lower() != ".vdb":
+        raise ValueError(f"{path}: a bake output must be a .vdb file")
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder: give the bake a file name ending in .vdb")
+    if path.exists():
+        try:
+            generator = bundled.openvdb().readMetadata(str(path)).get("generator")
+        except Exception:
+            generator = None
+        if generator != GENERATOR:
+            raise ValueError(f"{path} exists and is not a VDB written by {GENERATOR}: it is left alone (choose "
+                             f"another output, or remove the file first)")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write {path}: the folder {folder} is not writable")
     return path
+
+
+def write(result: BakeResult, path: Path, _write: Callable | None = None) -> Path:
+    """Write ``result`` to ``path`` atomically (``atomic.replace``): the file is read back and its grids' active
+    voxels counted before it replaces ``path``; on any failure an existing ``path`` is left as it was."""
+    path = check_output(path)
+    vdb = bundled.openvdb()
+    grids = [_grid(vdb, "density", result.origins, result.sigma, result.sky),
+             _grid(vdb, "mu", result.origins, result.mu, result.sky)]
+    expected = {g.name: g.activeVoxelCount() for g in grids}
+
+    def write_to(tmp: Path) -> None:
+        (_write or vdb.write)(str(tmp), grids=grids, metadata=metadata(result))
+
+    def check(tmp: Path) -> None:
+        try:
+            written, _ = vdb.readAll(str(tmp))
+        except Exception as exc:
+            raise atomic.OutputError(f"cannot write {path}: the written file does not read back ({exc}); "
+                                     f"is the disk full?") from exc
+        counts = {g.name: g.activeVoxelCount() for g in written}
+        if counts != expected:
+            raise atomic.OutputError(f"cannot write {path}: the written file holds {counts}, not {expected}; "
+                                     f"is the disk full?")
+    return atomic.replace(path, write_to, check)
 
 
 def read_dense(path: Path, shape: tuple[int, int, int] | None = None) -> tuple[dict[str, np.ndarray],

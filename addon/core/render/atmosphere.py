@@ -147,8 +147,7 @@ def sun_transmittance(lut: np.ndarray, x: float, y: float, z: float, sx: float, 
     r = math.sqrt(x * x + y * y + zc * zc)
     mu = (x * sx + y * sy + zc * sz) / r
     u, v = _lut_coords(r - R_GROUND, mu)
-    return (interpolate.bilinear(lut[:, :, 0], u, v), interpolate.bilinear(lut[:, :, 1], u, v),
-            interpolate.bilinear(lut[:, :, 2], u, v))
+    return interpolate.bilinear_rgb(lut, u, v)
 
 
 @njit(cache=True)

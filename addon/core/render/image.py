@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import bundled
+from .. import atomic, bundled
 
 if TYPE_CHECKING:
     from .renderer import RenderOutput
@@ -24,13 +24,13 @@ def write(output: RenderOutput, path: Path | str, exposure_ev: float = 0.0, irra
     """Write a RenderOutput: ``.exr`` keeps linear radiance plus the passes; ``.png`` applies the view transform."""
     oiio = bundled.openimageio()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     rgb = output.rgb[::-1]                               # image files store the top row first
     suffix = path.suffix.lower()
     if suffix == ".exr":
         depth = np.where(np.isfinite(output.depth), output.depth, 1.0e10)[::-1]
-        pixels = np.concatenate([rgb, np.ones(rgb.shape[:2] + (1,)), output.transmittance[::-1, :, None],
-                                 depth[..., None]], axis=2).astype(np.float32)
+        with np.errstate(over="ignore"):                # overflow is refused below, with a reason
+            pixels = np.concatenate([rgb, np.ones(rgb.shape[:2] + (1,)), output.transmittance[::-1, :, None],
+                                     depth[..., None]], axis=2).astype(np.float32)
         spec = oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 6, "float")
         spec.channelnames = ("R", "G", "B", "A", "cloud_transmittance", "depth")
     elif suffix == ".png":
@@ -38,11 +38,27 @@ def write(output: RenderOutput, path: Path | str, exposure_ev: float = 0.0, irra
         spec = oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, "uint8")
     else:
         raise ValueError(f"output must end in .exr or .png, got {path.name}")
-    out = oiio.ImageOutput.create(str(path))
-    if out is None or not out.open(str(path), spec):
-        raise OSError(f"cannot write {path}: {oiio.geterror()}")
-    try:
-        out.write_image(np.ascontiguousarray(pixels))
-    finally:
-        out.close()
-    return path
+    if not np.isfinite(pixels).all():
+        raise ValueError(f"cannot write {path}: the image holds values that are not finite in {pixels.dtype} "
+                         f"(is the sun's irradiance or the exposure far too large?)")
+
+    def write_to(tmp: Path) -> None:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise atomic.OutputError(f"cannot write {path}: {oiio.geterror() or 'the image writer refused it'}")
+        written = out.write_image(np.ascontiguousarray(pixels))
+        closed = out.close()
+        if not (written and closed):
+            raise atomic.OutputError(f"cannot write {path}: {oiio.geterror() or 'the image writer failed'} "
+                                     f"(is the disk full?)")
+
+    def check(tmp: Path) -> None:
+        inp = oiio.ImageInput.open(str(tmp))
+        back = None
+        if inp is not None:
+            back = inp.read_image("float")
+            inp.close()
+        if back is None or back.shape[:2] != pixels.shape[:2]:
+            raise atomic.OutputError(f"cannot write {path}: the written image does not read back (is the disk "
+                                     f"full?)")
+    return atomic.replace(path, write_to, check)

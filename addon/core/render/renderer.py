@@ -95,6 +95,9 @@ def camera_record(camera: Camera, width: int, height: int) -> records.Camera:
         raise ValueError(f"camera type must be 'perspective' or 'equirectangular', got {c.type!r}")
     if not c.focal_mm > 0 or not c.sensor_mm > 0:
         raise ValueError("camera focal length and sensor size must be above 0")
+    if not 1e-4 <= c.sensor_mm / c.focal_mm <= 1e4:
+        raise ValueError(f"camera sensor / focal length must lie between 1e-4 and 1e4 (a field of view the renderer "
+                         f"can trace), got {c.sensor_mm:g} mm / {c.focal_mm:g} mm")
     fit = c.sensor_fit
     if fit == "AUTO":
         fit = "HORIZONTAL" if width >= height else "VERTICAL"

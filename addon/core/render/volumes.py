@@ -31,10 +31,10 @@ class CloudVolume:
     name: str = "volume"
 
     def world_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Axis-aligned world box (min xyz, max xyz) of the voxels, half a voxel beyond the centres."""
+        """Axis-aligned world box (min xyz, max xyz) where the trilinear sigma can be above 0: one voxel beyond
+        the outer voxel centres (index -1 to n)."""
         n = np.array(self.sigma.shape, float)
-        corners = np.array([[x, y, z, 1.0] for x in (-0.5, n[0] - 0.5) for y in (-0.5, n[1] - 0.5)
-                            for z in (-0.5, n[2] - 0.5)])
+        corners = np.array([[x, y, z, 1.0] for x in (-1.0, n[0]) for y in (-1.0, n[1]) for z in (-1.0, n[2])])
         w = corners @ self.index_to_world.T
         return w[:, :3].min(axis=0), w[:, :3].max(axis=0)
 
@@ -55,25 +55,51 @@ def from_bake(result: BakeResult) -> CloudVolume:
     return CloudVolume(np.ascontiguousarray(sigma), np.ascontiguousarray(mu), m, result.sky.name)
 
 
-def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, density_scale: float = 1.0) -> CloudVolume:
-    """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres."""
+def _scalar_float_grid(grid: object, path: Path | str, name: str) -> None:
+    """Refuse a grid the renderer cannot read as sigma or mu, naming the file, the grid and its type."""
+    kind = type(grid).__name__
+    if kind not in ("FloatGrid", "DoubleGrid"):
+        raise ValueError(f"{path}: the '{name}' grid is a {kind}; the renderer reads a scalar float grid "
+                         f"(FloatGrid) there")
+
+
+def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, density_scale: float = 1.0,
+             max_voxels: int = 2 ** 28) -> CloudVolume:
+    """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres.
+
+    Errors name the file: one that is not a readable VDB, a density or mu grid that is not a scalar float grid,
+    NaN or Inf values, or active voxels spread over more than ``max_voxels`` voxels (the renderer holds the
+    volume dense)."""
     vdb = bundled.openvdb()
-    grids, _ = vdb.readAll(str(path))
+    if not Path(path).is_file():
+        raise ValueError(f"{path}: no such VDB file")
+    try:
+        grids, _ = vdb.readAll(str(path))
+    except Exception as exc:
+        raise ValueError(f"{path}: not a readable VDB file (truncated or corrupted?): {exc}") from exc
     by_name = {g.name: g for g in grids}
     if "density" not in by_name:
         raise ValueError(f"{path}: no 'density' grid (grids: {', '.join(by_name) or 'none'})")
     density = by_name["density"]
+    _scalar_float_grid(density, path, "density")
     if density.activeVoxelCount() == 0:
         lo, hi = (0, 0, 0), (0, 0, 0)
     else:
         lo, hi = density.evalActiveVoxelBoundingBox()
     dims = tuple(int(b - a) + 1 for a, b in zip(lo, hi))
+    if np.prod(dims, dtype=float) > max_voxels:
+        raise ValueError(f"{path}: its active voxels span {' x '.join(map(str, dims))} voxels, more than the "
+                         f"{max_voxels:.3g} the renderer can hold; crop the volume or coarsen its voxels")
     sigma = np.zeros(dims, np.float32)
     density.copyToArray(sigma, ijk=tuple(int(v) for v in lo))
     mu = np.ones(dims, np.float32)
     if "mu" in by_name:
+        _scalar_float_grid(by_name["mu"], path, "mu")
         mu[:] = 0.0
         by_name["mu"].copyToArray(mu, ijk=tuple(int(v) for v in lo))
+    for name, values in (("density", sigma), ("mu", mu)):
+        if not np.isfinite(values).all():
+            raise ValueError(f"{path}: the '{name}' grid holds NaN or Inf values")
     t = density.transform
     o = np.array(t.indexToWorld(tuple(float(v) for v in lo)))
     m = np.eye(4)
@@ -183,19 +209,32 @@ def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
 
 
 @njit(inline="always", cache=True)
-def _axis_exit(f: float, g: float, n: int, cell: int) -> float:
-    """Index distance (in cells) to leave the current cell along one axis, moving with sign(g)."""
+def _brick_of(f: float, n: int, size: int) -> int:
+    """The brick (or super-brick) of ``size`` cells holding shifted index f in [-0.5, n + 0.5]: the margin of one
+    voxel's trilinear reach beyond the volume belongs to the edge brick."""
+    return min(max(int(f), 0), n - 1) // size
+
+
+@njit(inline="always", cache=True)
+def _cell_exit(f: float, g: float, n: int, cell: int, size: int) -> float:
+    """Distance along the ray (g: shifted index per metre) to leave cell ``cell`` of ``size`` along one axis; the
+    edge cells reach over the margin, to -0.5 and n + 0.5."""
+    lo = cell * size if cell > 0 else -0.5
+    hi = (cell + 1) * size if (cell + 1) * size < n else n + 0.5
     if g > 1e-300:
-        return (cell + 1) - f
+        return (hi - f) / g
     if g < -1e-300:
-        return cell - f
+        return (lo - f) / g
     return np.inf
 
 
 @njit(cache=True)
 def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float) -> tuple[bool, float]:
     """Whether any volume's brick at a world point holds cloud; if none does, the distance along d to the nearest
-    brick boundary (or volume entry) of any volume, which the march can skip without missing a cloud."""
+    brick boundary (or volume entry) of any volume, which the march can skip without missing a cloud.
+
+    A volume reaches one voxel beyond its outer voxel centres, where trilinear sigma falls to 0: shifted index
+    f = index + 0.5 in [-0.5, n + 0.5]; the edge bricks hold that margin."""
     skip = np.inf
     occ = clouds.occupancy
     for k in range(clouds.layout.shape[0]):
@@ -207,15 +246,15 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
         gz = m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz
         v = clouds.layout[k]
         nx, ny, nz = v.nx, v.ny, v.nz
-        if fx < 0.0 or fy < 0.0 or fz < 0.0 or fx >= nx or fy >= ny or fz >= nz:
-            # Distance to enter this volume's index box [0, n).
+        if fx < -0.5 or fy < -0.5 or fz < -0.5 or fx > nx + 0.5 or fy > ny + 0.5 or fz > nz + 0.5:
+            # Distance to enter this volume's reach.
             t0, t1 = 0.0, np.inf
             for f, g, n in ((fx, gx, nx), (fy, gy, ny), (fz, gz, nz)):
                 if abs(g) < 1e-300:
-                    if f < 0.0 or f >= n:
+                    if f < -0.5 or f > n + 0.5:
                         t0, t1 = np.inf, -np.inf
                 else:
-                    ta, tb = (0.0 - f) / g, (n - f) / g
+                    ta, tb = (-0.5 - f) / g, (n + 0.5 - f) / g
                     if ta > tb:
                         ta, tb = tb, ta
                     t0, t1 = max(t0, ta), min(t1, tb)
@@ -223,19 +262,16 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
                 skip = min(skip, t0)
             continue
         size = BRICK * SUPER
-        si, sj, sk = int(fx) // size, int(fy) // size, int(fz) // size
+        si, sj, sk = _brick_of(fx, nx, size), _brick_of(fy, ny, size), _brick_of(fz, nz, size)
         if occ[v.super_offset + (si * v.sy + sj) * v.sz + sk]:
-            bi, bj, bk = int(fx) // BRICK, int(fy) // BRICK, int(fz) // BRICK
+            bi, bj, bk = _brick_of(fx, nx, BRICK), _brick_of(fy, ny, BRICK), _brick_of(fz, nz, BRICK)
             if occ[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
                 return True, 0.0
             size = BRICK
         else:
             bi, bj, bk = si, sj, sk
-        ex = _axis_exit(fx / size, gx, nx, bi) * size
-        ey = _axis_exit(fy / size, gy, ny, bj) * size
-        ez = _axis_exit(fz / size, gz, nz, bk) * size
-        skip = min(skip, ex / gx if ex != np.inf else np.inf, ey / gy if ey != np.inf else np.inf,
-                   ez / gz if ez != np.inf else np.inf)
+        skip = min(skip, _cell_exit(fx, gx, nx, bi, size), _cell_exit(fy, gy, ny, bj, size),
+                   _cell_exit(fz, gz, nz, bk, size))
     return False, skip
 
 
@@ -245,12 +281,10 @@ def occupied(clouds: Clouds, x: float, y: float, z: float) -> bool:
     for k in range(clouds.layout.shape[0]):
         fi, fj, fk = _index(clouds.world_to_index[k], x, y, z)
         fi, fj, fk = fi + 0.5, fj + 0.5, fk + 0.5
-        if fi < 0.0 or fj < 0.0 or fk < 0.0:
-            continue
-        bi, bj, bk = int(fi) // BRICK, int(fj) // BRICK, int(fk) // BRICK
         v = clouds.layout[k]
-        if bi >= v.bx or bj >= v.by or bk >= v.bz:
-            continue
+        if fi < -0.5 or fj < -0.5 or fk < -0.5 or fi > v.nx + 0.5 or fj > v.ny + 0.5 or fk > v.nz + 0.5:
+            continue            # beyond the trilinear reach (see brick_skip)
+        bi, bj, bk = _brick_of(fi, v.nx, BRICK), _brick_of(fj, v.ny, BRICK), _brick_of(fk, v.nz, BRICK)
         if clouds.occupancy[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
             return True
     return False

@@ -1,0 +1,198 @@
+"""Nothing lost: a full disk, a failing writer, a terminated run or numbers out of range never replace a good
+output with a bad one, never leave a temporary file, and never report success."""
+import errno
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from addon.core import atomic, bake, vdb
+from addon.core import sky as sky_mod
+from addon.core.render import image
+from addon.core.render import renderer as R
+
+SKY = ('seed = {seed}\n[domain]\nx = [-800.0, 800.0]\ny = [-800.0, 800.0]\nz = [0.0, 2000.0]\nvoxel_size = 25.0\n'
+       '[genres.stratus]\ncoverage = 1.0\n[camera]\nposition = [0.0, -3000.0, 300.0]\ntarget = [0.0, 0.0, 1000.0]\n')
+
+
+def run(*args, file_size_limit=None):
+    def limit():
+        # A full disk as a small file-size limit: writes past it fail with EFBIG instead of killing the process.
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+    return subprocess.run([sys.executable, "-m", "addon", *map(str, args)], cwd=REPO, capture_output=True,
+                          text=True, timeout=600, preexec_fn=limit if file_size_limit else None)
+
+
+def leftovers(folder):
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+@pytest.fixture
+def sky_files(tmp_path):
+    for seed in (1, 2):
+        (tmp_path / f"sky{seed}.toml").write_text(SKY.format(seed=seed))
+    return tmp_path / "sky1.toml", tmp_path / "sky2.toml"
+
+
+def test_a_full_disk_during_a_bake_keeps_the_old_vdb_and_fails(tmp_path, sky_files):
+    out = tmp_path / "sky.vdb"
+    assert run("bake", sky_files[0], "-o", out).returncode == 0
+    old = out.read_bytes()
+    assert len(old) > 40000
+    proc = run("bake", sky_files[1], "-o", out, file_size_limit=20000)
+    assert proc.returncode != 0
+    assert f"cannot write {out}" in proc.stderr and ".tmp" not in proc.stderr
+    assert out.read_bytes() == old
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("suffix", [".exr", ".png"])
+def test_a_full_disk_during_a_render_keeps_the_old_image_and_fails(tmp_path, sky_files, suffix):
+    out = tmp_path / f"sky{suffix}"
+    args = ("render", sky_files[0], "-o", out, "--width", "96", "--height", "64", "--quality", "draft", "-q")
+    assert run(*args).returncode == 0
+    old = out.read_bytes()
+    proc = run(*args, file_size_limit=len(old) // 3)
+    assert proc.returncode != 0 and f"cannot write {out}" in proc.stderr
+    assert out.read_bytes() == old
+    assert leftovers(tmp_path) == []
+
+
+def test_a_writer_that_fails_or_truncates_silently_is_caught(tmp_path, small_sky):
+    result = bake.bake(small_sky)
+    out = tmp_path / "sky.vdb"
+    vdb.write(result, out)
+    old = out.read_bytes()
+
+    def no_space(path, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def truncates(path, **kw):
+        bundled_write(path, **kw)
+        with open(path, "r+b") as f:
+            f.truncate(os.path.getsize(path) // 2)
+
+    from addon.core import bundled
+    bundled_write = bundled.openvdb().write
+    for writer, reason in ((no_space, "No space left on device"), (truncates, "does not read back")):
+        with pytest.raises(atomic.OutputError, match=reason) as info:
+            vdb.write(result, out, _write=writer)
+        assert str(out) in str(info.value)
+        assert out.read_bytes() == old
+        assert leftovers(tmp_path) == []
+
+
+def test_a_terminated_render_keeps_the_old_image_and_leaves_nothing(tmp_path, sky_files):
+    out = tmp_path / "sky.exr"
+    args = ("render", sky_files[0], "-o", out, "--width", "96", "--height", "64", "--quality", "draft", "-q")
+    assert run(*args).returncode == 0
+    old = out.read_bytes()
+    proc = subprocess.Popen([sys.executable, "-m", "addon", "render", sky_files[1], "-o", out, "--width", "1200",
+                             "--height", "900", "--quality", "high", "-q"], cwd=REPO, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(8.0)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert out.read_bytes() == old
+    assert leftovers(tmp_path) == []
+
+
+def test_the_temporaries_of_a_killed_run_are_removed_by_the_next(tmp_path, small_sky):
+    out = tmp_path / "sky.vdb"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / f".sky.vdb.{atomic._host()}-{dead.pid}-0123abcd.tmp.vdb"
+    stale.write_bytes(b"")
+    alive = atomic.temporary_path(out)                        # this process's: another writer still at work
+    alive.write_bytes(b"")
+    vdb.write(bake.bake(small_sky), out)
+    assert not stale.exists() and alive.exists()
+    alive.unlink()
+
+
+@pytest.mark.parametrize("table, key, value", [
+    ("camera", "focal_mm", "5e-324"), ("camera", "sensor_mm", "1e-300"), ("sun", "irradiance", "1e308"),
+])
+def test_numbers_beyond_a_physical_range_are_refused_with_the_field(tmp_path, table, key, value):
+    path = tmp_path / "sky.toml"
+    path.write_text(f"[{table}]\n{key} = {value}\n")
+    with pytest.raises(sky_mod.SkyFileError, match=f"{table}.{key}"):
+        sky_mod.load(path)
+
+
+def test_an_image_that_overflows_its_file_format_is_refused(tmp_path):
+    rgb = np.full((2, 2, 3), 1e39)
+    output = R.RenderOutput(rgb, np.ones((2, 2)), np.ones((2, 2)), {})
+    with pytest.raises(ValueError, match="not finite"):
+        image.write(output, tmp_path / "x.exr")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name, content", [("notes.txt", b"my notes"), ("notes.vdb", b"not a volume")])
+def test_a_bake_never_replaces_a_file_it_did_not_write(tmp_path, sky_files, name, content):
+    out = tmp_path / name
+    out.write_bytes(content)
+    proc = run("bake", sky_files[0], "-o", out)
+    assert proc.returncode != 0 and str(out) in proc.stderr
+    assert out.read_bytes() == content
+    with pytest.raises(ValueError, match="is not a VDB written by|must be a .vdb"):
+        vdb.check_output(out)
+
+
+def test_the_bake_operator_refuses_a_non_vdb_output(blender, empty_scene, tmp_path):
+    s = empty_scene.multigenre_sky
+    s.x_range, s.y_range, s.z_range, s.voxel_size = (-800, 800), (-800, 800), (0, 2000), 50.0
+    s.genres.clear()
+    blender.ops.multigenre.add_genre(genre="stratus")
+    notes = tmp_path / "notes.txt"
+    notes.write_text("my notes")
+    s.output_path = str(notes)
+    with pytest.raises(RuntimeError, match="must be a .vdb"):
+        blender.ops.multigenre.bake()
+    assert notes.read_text() == "my notes"
+    s.output_path = str(tmp_path / "sky.vdb")
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    assert blender.ops.multigenre.bake() == {"FINISHED"}          # its own file it replaces
+
+
+def _vdb_with(path, grids):
+    from addon.core import bundled
+    ov = bundled.openvdb()
+    made = []
+    for name, kind, voxels in grids:
+        g = getattr(ov, kind)()
+        g.name = name
+        acc = g.getAccessor()
+        for ijk, value in voxels:
+            acc.setValueOn(ijk, value)
+        made.append(g)
+    ov.write(str(path), grids=made)
+    return path
+
+
+def test_bad_vdb_files_are_refused_with_one_line_naming_the_file(tmp_path):
+    from addon.core.render import volumes
+    good = _vdb_with(tmp_path / "good.vdb", [("density", "FloatGrid", [((0, 0, 0), 0.1), ((1, 0, 0), 0.1)])])
+    truncated = tmp_path / "truncated.vdb"
+    truncated.write_bytes(good.read_bytes()[:len(good.read_bytes()) // 2])
+    text = tmp_path / "text.vdb"
+    text.write_bytes(b"\xa0 not a volume at all")
+    vector = _vdb_with(tmp_path / "vector.vdb", [("density", "Vec3SGrid", [((0, 0, 0), (0.1, 0.1, 0.1))])])
+    nan_mu = _vdb_with(tmp_path / "nan_mu.vdb", [("density", "FloatGrid", [((0, 0, 0), 0.1)]),
+                                                 ("mu", "FloatGrid", [((0, 0, 0), float("nan"))])])
+    far = _vdb_with(tmp_path / "far.vdb", [("density", "FloatGrid", [((0, 0, 0), 0.1), ((5000, 5000, 5000), 0.1)])])
+    assert volumes.from_vdb(good).sigma.shape == (2, 1, 1)
+    for path, reason in ((truncated, "not a readable VDB"), (text, "not a readable VDB"),
+                         (vector, "scalar float grid"), (nan_mu, "NaN"), (far, "crop the volume"),
+                         (tmp_path / "missing.vdb", "no such VDB file")):
+        with pytest.raises(ValueError, match=reason) as info:
+            volumes.from_vdb(path)
+        assert str(path) in str(info.value) and "\n" not in str(info.value)
