@@ -204,8 +204,9 @@ def evaluate_bricks(origins: np.ndarray, cells: Cells, zoff: np.ndarray, grid: V
                         if iz >= nz:
                             break
                         s, s_mu = term(x, y, z0 + (iz + 0.5) * h - lift, cov, cells, c)
-                        out_sigma[b, i, j, k] += s
-                        out_smu[b, i, j, k] += s_mu
+                        if s > 0.0:
+                            out_sigma[b, i, j, k] += s
+                            out_smu[b, i, j, k] += s_mu
 
 
 def cell_boxes(params_list: list[dict[str, float]], centres: list[tuple[float, float]], upper_wind: tuple[float, float],

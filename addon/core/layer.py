@@ -187,5 +187,6 @@ def evaluate_bricks(origins: np.ndarray, masks: np.ndarray, layers: LayerGenres,
                             break
                         z = z0 + (iz + 0.5) * h
                         s, s_mu = term(x, y, z, (z - base) / thickness, c, prm, off)
-                        sig[i, j, k] += s
-                        smu[i, j, k] += s_mu
+                        if s > 0.0:
+                            sig[i, j, k] += s
+                            smu[i, j, k] += s_mu
