@@ -92,7 +92,11 @@ def link_checkout_as_extension(bpy, user_resources):
 def write_assets():
     """Inside the venv: build the node groups and write node_groups/multigenre_clouds.blend."""
     import tempfile
-    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="multigenre-assets-"))
+    if "BLENDER_USER_RESOURCES" not in os.environ:
+        os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="multigenre-assets-")
+        import atexit
+        import shutil
+        atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
     import bpy
     bpy.ops.wm.read_factory_settings(use_empty=True)
     link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])

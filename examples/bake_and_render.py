@@ -5,15 +5,19 @@
 writes out/<name>.vdb and out/<name>.png (``--cycles`` renders with Cycles instead).  Works the same under a
 Blender binary: ``blender -b --python examples/bake_and_render.py -- SKY.toml OUTDIR``.
 """
+import atexit
 import math
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-# Isolate Blender's preferences and extensions from the user's before bpy starts.
-os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="multigenre-user-"))
+# Isolate Blender's preferences and extensions from the user's before bpy starts (and remove them at exit).
+if "BLENDER_USER_RESOURCES" not in os.environ:
+    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="multigenre-user-")
+    atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
 
 import bpy  # noqa: E402
 from mathutils import Vector  # noqa: E402

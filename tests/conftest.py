@@ -1,4 +1,7 @@
+import atexit
+import fnmatch
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -7,8 +10,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+# What the temporary folder held before the tests: they must leave it as they found it.
+TEMP_BEFORE = set(os.listdir(tempfile.gettempdir()))
 # Blender's preferences and extensions stay in a throw-away folder (must be set before bpy is imported).
-os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="multigenre-tests-"))
+if "BLENDER_USER_RESOURCES" not in os.environ:
+    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="multigenre-tests-")
+    atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
 
 SMALL_SKY = {
     "seed": 11,
@@ -45,3 +52,17 @@ def empty_scene(blender):
         for item in list(collection):
             collection.remove(item)
     return blender.context.scene
+
+
+# Entries of the temporary folder that are not the tests' to clean: pytest keeps its last few runs' tmp_path
+# folders on purpose; Blender's session folder and the resources folder above are removed when the process exits.
+_NOT_OURS = ("pytest-of-*", "blender_*", "multigenre-tests-*")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def temporary_folder_is_left_as_found():
+    """Fails the run (as an error of its last test) if the tests left anything in the temporary folder."""
+    yield
+    gained = sorted(name for name in set(os.listdir(tempfile.gettempdir())) - TEMP_BEFORE
+                    if not any(fnmatch.fnmatch(name, pattern) for pattern in _NOT_OURS))
+    assert not gained, f"the tests left these in {tempfile.gettempdir()}: {gained}"

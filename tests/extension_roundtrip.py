@@ -1,11 +1,14 @@
 """Run in a fresh process by test_extension.py: install the built zip, enable, bake, disable, remove."""
+import atexit
 import json
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="multigenre-zip-")
+atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
 import bpy  # noqa: E402
 
 zip_path, sky_path, out_dir = map(Path, sys.argv[1:4])

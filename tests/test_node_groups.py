@@ -1,4 +1,6 @@
 """The Geometry Nodes groups: the grids they evaluate against the core's bake, voxel for voxel."""
+import os
+
 import numpy as np
 import pytest
 from conftest import REPO
@@ -53,10 +55,12 @@ def read_grids(blender, obj, shape):
     import tempfile
     depsgraph = blender.context.evaluated_depsgraph_get()
     depsgraph.update()
-    path = tempfile.mktemp(suffix=".vdb")
-    obj.evaluated_get(depsgraph).data.grids.save(path)
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "grids.vdb")
+        obj.evaluated_get(depsgraph).data.grids.save(path)
+        grids = bundled.openvdb().readAll(path)[0]
     out = {}
-    for grid in bundled.openvdb().readAll(path)[0]:
+    for grid in grids:
         arr = np.zeros(shape, np.float32)
         grid.copyToArray(arr, ijk=(0, 0, 0))
         out[grid.name] = (arr, grid.transform)

@@ -81,13 +81,13 @@ def render_world_radiance(world, direction, size=4, samples=8):
         r.image_settings.file_format = "OPEN_EXR"
         scene.cycles.samples, scene.cycles.device = samples, "CPU"
         scene.cycles.use_denoising = False         # the denoiser is not linear in the radiance
-        path = os.path.join(tempfile.mkdtemp(prefix="multigenre-"), "world.exr")
-        r.filepath = path
-        bpy.ops.render.render(write_still=True, scene=scene.name)
-        inp = bundled.openimageio().ImageInput.open(path)
-        rgb = np.asarray(inp.read_image(0, 0, 0, 3, "float")).reshape(-1, 3).mean(axis=0)
-        inp.close()
-        os.remove(path)
+        with tempfile.TemporaryDirectory(prefix="multigenre-") as folder:
+            path = os.path.join(folder, "world.exr")
+            r.filepath = path
+            bpy.ops.render.render(write_still=True, scene=scene.name)
+            inp = bundled.openimageio().ImageInput.open(path)
+            rgb = np.asarray(inp.read_image(0, 0, 0, 3, "float")).reshape(-1, 3).mean(axis=0)
+            inp.close()
         return rgb
     finally:
         bpy.data.objects.remove(cam)
