@@ -3,7 +3,7 @@
 A hyperboloid tower around the cell's axis, with domain distortion, the anvil pushed downwind by the upper
 wind, billows from completed Worley turbulence and the cirriform corolla; outputs Sigma and Sigma Mu.
 """
-from ..addon.core import bake, genres
+from ..addon.core import bake, genres, streams
 from ..addon.core import cumulonimbus as cb
 from .graph import Graph, new_tree
 from .layer_genre import COMMON_INPUTS, parameter_inputs, socket_label
@@ -35,7 +35,7 @@ def build():
                      common["Map Max"], offset)
     species = genres.modelled_genres()["cumulonimbus"].default_species
     defaults = genres.defaults("cumulonimbus", species)
-    stream0 = g.input("Cell Stream", "INT", genres.noise_number("cumulonimbus", species) * 64 * 8,
+    stream0 = g.input("Cell Stream", "INT", streams.cell_stream(genres.noise_number("cumulonimbus", species), 0, 0),
                       description="(noise number * 64 + cell) * 8, as the core numbers")
     centre = g.input("Centre", "VECTOR", (0.0, 0.0, 0.0), description="Axis of the cell at the first frame (m)")
     upper = g.input("Upper Wind", "VECTOR", (0.0, 0.0, 0.0), description="Wind near the tropopause (m/s)")
@@ -118,6 +118,6 @@ def set_inputs(node, sky, layer, index, centre):
     """Fill one cell node's inputs from a cumulonimbus entry of the sky."""
     for spec in genres.parameter_specs("cumulonimbus"):
         node.inputs[socket_label(spec.name)].default_value = layer.params[spec.name]
-    node.inputs["Cell Stream"].default_value = (layer.number * 64 + index) * 8
+    node.inputs["Cell Stream"].default_value = streams.cell_stream(layer.number, index, 0)
     node.inputs["Centre"].default_value = (centre[0], centre[1], 0.0)
     node.inputs["Upper Wind"].default_value = (*sky.wind.upper_velocity, 0.0)

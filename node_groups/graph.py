@@ -5,6 +5,8 @@ in columns by creation order, so a generated tree stays readable in the node edi
 """
 import bpy
 
+from ..addon.core import streams
+
 SOCKETS = {"FLOAT": "NodeSocketFloat", "INT": "NodeSocketInt", "BOOLEAN": "NodeSocketBool",
            "VECTOR": "NodeSocketVector", "GEOMETRY": "NodeSocketGeometry", "IMAGE": "NodeSocketImage"}
 
@@ -165,7 +167,8 @@ class Graph:
         """The octave's offset vector, as ``core.noise.octave_offsets``: Random Value with ID from the stream."""
         parts = []
         for axis in range(3):
-            ident = self.madd(self.madd(stream, 16.0, float(octave)), 3.0, float(axis))
+            ident = self.madd(self.madd(stream, float(streams.OCTAVES_PER_STREAM), float(octave)), float(streams.AXES),
+                              float(axis))
             n = self.node("FunctionNodeRandomValue", data_type="FLOAT")
             n.inputs[2].default_value, n.inputs[3].default_value = 0.0, 1000.0     # the float Min and Max
             self.set(n.inputs["ID"], self.math("ROUND", ident))

@@ -4,7 +4,7 @@
 (1/m) and Sigma Mu; each genre (and cumulus species) gets a small group wrapping it with that genre's
 defaults from ``genres.toml``, so it appears in the Add menu and the asset browser by name.
 """
-from ..addon.core import genres, layer
+from ..addon.core import genres, layer, streams
 from .graph import Graph, new_tree
 
 LAYER_GROUP = "Multigenre Layer"
@@ -50,7 +50,7 @@ def build_layer_group():
     common = {name: g.input(name, kind, default, description=doc) for name, kind, default, doc in COMMON_INPUTS}
     p = parameter_inputs(g, "layer")
     seed = common["Seed"]
-    stream0 = g.mul(common["Genre Number"], 16.0)
+    stream0 = g.mul(common["Genre Number"], float(streams.STREAMS_PER_GENRE))
 
     def stream(s):
         return g.add(stream0, float(s))

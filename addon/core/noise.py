@@ -19,6 +19,8 @@ from collections.abc import Callable
 import numpy as np
 from numba import njit, prange
 
+from . import streams
+
 _M32 = 0xFFFFFFFF
 _PERLIN_PERIOD = 100000.0
 _PERLIN_SCALE_3D = 0.9820
@@ -346,7 +348,7 @@ def octave_offsets(seed: int, stream: int, octaves: int) -> np.ndarray:
 
 def offset_id(stream: int, octave: int, axis: int) -> int:
     """The Random Value ID of one offset component: 16 octaves and 3 axes per stream."""
-    return (int(stream) * 16 + int(octave)) * 3 + int(axis)
+    return (int(stream) * streams.OCTAVES_PER_STREAM + int(octave)) * streams.AXES + int(axis)
 
 
 def fbm_perlin_points(points: np.ndarray, octaves: float = 4, lacunarity: float = 2.0, gain: float = 0.5, seed: int = 0,

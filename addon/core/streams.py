@@ -9,6 +9,9 @@ from __future__ import annotations
 STREAMS_PER_GENRE = 16
 STREAMS_PER_CELL = 8
 CELLS_PER_GENRE = 64
+# Inside one stream: an offset per octave and axis (noise.offset_id).
+OCTAVES_PER_STREAM = 16
+AXES = 3
 
 
 def layer_stream(genre_number: int, stream: int) -> int:
