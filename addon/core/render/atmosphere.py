@@ -113,9 +113,9 @@ def transmittance_to_space(ox: float, oy: float, oz: float, dx: float, dy: float
 
 
 @njit(cache=True)
-def _lut_coords(h: float, mu: float) -> tuple[float, float]:
+def _lut_coords(h: float, cos_zenith: float) -> tuple[float, float]:
     u = math.sqrt(min(max(h, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (LUT_HEIGHTS - 1)
-    v = (min(max(mu, -1.0), 1.0) * 0.5 + 0.5) * (LUT_ANGLES - 1)
+    v = (min(max(cos_zenith, -1.0), 1.0) * 0.5 + 0.5) * (LUT_ANGLES - 1)
     return u, v
 
 
@@ -131,9 +131,9 @@ def _build_lut(steps: int) -> np.ndarray:
     for i in range(LUT_HEIGHTS):
         h = (i / (LUT_HEIGHTS - 1)) ** 2 * (R_TOP - R_GROUND)
         for j in range(LUT_ANGLES):
-            mu = j / (LUT_ANGLES - 1) * 2.0 - 1.0
-            sin = math.sqrt(max(0.0, 1.0 - mu * mu))
-            transmittance_to_space(0.0, 0.0, h, sin, 0.0, mu, steps, out)
+            cos_zenith = j / (LUT_ANGLES - 1) * 2.0 - 1.0
+            sin = math.sqrt(max(0.0, 1.0 - cos_zenith * cos_zenith))
+            transmittance_to_space(0.0, 0.0, h, sin, 0.0, cos_zenith, steps, out)
             lut[i, j, :] = out
     return lut
 
@@ -145,8 +145,8 @@ def sun_transmittance(lut: np.ndarray, x: float, y: float, z: float, sx: float, 
     sun."""
     zc = z + R_GROUND
     r = math.sqrt(x * x + y * y + zc * zc)
-    mu = (x * sx + y * sy + zc * sz) / r
-    u, v = _lut_coords(r - R_GROUND, mu)
+    cos_zenith = (x * sx + y * sy + zc * sz) / r
+    u, v = _lut_coords(r - R_GROUND, cos_zenith)
     return interpolate.bilinear_rgb(lut, u, v)
 
 

@@ -33,27 +33,28 @@ KIND_NAMES = dict(zip(PHASE_FUNCTIONS, (ISOTROPIC, HENYEY_GREENSTEIN, TWO_LOBE_H
 
 
 @njit(cache=True)
-def henyey_greenstein(mu: float, g: float) -> float:
-    denom = 1.0 + g * g - 2.0 * g * mu
+def henyey_greenstein(cos_theta: float, g: float) -> float:
+    denom = 1.0 + g * g - 2.0 * g * cos_theta
     return (1.0 - g * g) * INV_4PI / (denom * math.sqrt(denom))
 
 
 @njit(cache=True)
-def cornette_shanks(mu: float, g: float) -> float:
-    denom = 1.0 + g * g - 2.0 * g * mu
-    return 3.0 * (1.0 - g * g) * (1.0 + mu * mu) / (8.0 * math.pi * (2.0 + g * g) * denom * math.sqrt(denom))
+def cornette_shanks(cos_theta: float, g: float) -> float:
+    denom = 1.0 + g * g - 2.0 * g * cos_theta
+    return (3.0 * (1.0 - g * g) * (1.0 + cos_theta * cos_theta)
+            / (8.0 * math.pi * (2.0 + g * g) * denom * math.sqrt(denom)))
 
 
 @njit(cache=True)
-def draine(mu: float, g: float, alpha: float) -> float:
-    denom = 1.0 + g * g - 2.0 * g * mu
-    return ((1.0 - g * g) * (1.0 + alpha * mu * mu)
+def draine(cos_theta: float, g: float, alpha: float) -> float:
+    denom = 1.0 + g * g - 2.0 * g * cos_theta
+    return ((1.0 - g * g) * (1.0 + alpha * cos_theta * cos_theta)
             / (4.0 * math.pi * (1.0 + alpha * (1.0 + 2.0 * g * g) / 3.0) * denom * math.sqrt(denom)))
 
 
 @njit(cache=True)
-def rayleigh(mu: float) -> float:
-    return 3.0 / (16.0 * math.pi) * (1.0 + mu * mu)
+def rayleigh(cos_theta: float) -> float:
+    return 3.0 / (16.0 * math.pi) * (1.0 + cos_theta * cos_theta)
 
 
 def jendersie_deon_parameters(diameter_um: float) -> tuple[float, float, float, float]:
@@ -69,39 +70,39 @@ def jendersie_deon_parameters(diameter_um: float) -> tuple[float, float, float, 
 
 
 @njit(cache=True)
-def _tabulated(mu: float, cos_table: np.ndarray, values: np.ndarray) -> float:
+def _tabulated(cos_theta: float, cos_table: np.ndarray, values: np.ndarray) -> float:
     # cos_table ascending; linear interpolation in cos(theta).
     n = cos_table.shape[0]
-    if mu <= cos_table[0]:
+    if cos_theta <= cos_table[0]:
         return values[0]
-    if mu >= cos_table[n - 1]:
+    if cos_theta >= cos_table[n - 1]:
         return values[n - 1]
     lo, hi = 0, n - 1
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if cos_table[mid] <= mu:
+        if cos_table[mid] <= cos_theta:
             lo = mid
         else:
             hi = mid
-    t = (mu - cos_table[lo]) / (cos_table[hi] - cos_table[lo])
+    t = (cos_theta - cos_table[lo]) / (cos_table[hi] - cos_table[lo])
     return values[lo] * (1.0 - t) + values[hi] * t
 
 
 @njit(cache=True)
-def evaluate(kind: int, prm: np.ndarray, cos_table: np.ndarray, values: np.ndarray, mu: float) -> float:
-    """Phase function value (1/sr) at cos(theta) = mu."""
+def evaluate(kind: int, prm: np.ndarray, cos_table: np.ndarray, values: np.ndarray, cos_theta: float) -> float:
+    """Phase function value (1/sr) at cos(theta) = cos_theta."""
     if kind == HENYEY_GREENSTEIN:
-        return henyey_greenstein(mu, prm[0])
+        return henyey_greenstein(cos_theta, prm[0])
     if kind == TWO_LOBE_HG:
-        return prm[2] * henyey_greenstein(mu, prm[0]) + (1.0 - prm[2]) * henyey_greenstein(mu, prm[1])
+        return prm[2] * henyey_greenstein(cos_theta, prm[0]) + (1.0 - prm[2]) * henyey_greenstein(cos_theta, prm[1])
     if kind == CORNETTE_SHANKS:
-        return cornette_shanks(mu, prm[0])
+        return cornette_shanks(cos_theta, prm[0])
     if kind == JENDERSIE_DEON:
-        return (1.0 - prm[3]) * henyey_greenstein(mu, prm[0]) + prm[3] * draine(mu, prm[1], prm[2])
+        return (1.0 - prm[3]) * henyey_greenstein(cos_theta, prm[0]) + prm[3] * draine(cos_theta, prm[1], prm[2])
     if kind == TABULATED:
-        return _tabulated(mu, cos_table, values)
+        return _tabulated(cos_theta, cos_table, values)
     if kind == RAYLEIGH:
-        return rayleigh(mu)
+        return rayleigh(cos_theta)
     return INV_4PI
 
 
@@ -127,17 +128,17 @@ class Phase:
         elif name == "mie":
             self.cos_table, self.values = table if table is not None else mie_table()
 
-    def __call__(self, mu: np.ndarray) -> np.ndarray:
-        mu = np.asarray(mu, np.float64)
-        return np.vectorize(lambda m: evaluate(self.kind, self.params, self.cos_table, self.values, m))(mu)
+    def __call__(self, cos_theta: np.ndarray) -> np.ndarray:
+        cos_theta = np.asarray(cos_theta, np.float64)
+        return np.vectorize(lambda m: evaluate(self.kind, self.params, self.cos_table, self.values, m))(cos_theta)
 
 
 def sphere_integral(phase: Phase, n: int = 200001) -> float:
     """2 pi * integral of the phase function over cos(theta), by the trapezoid rule on a grid dense near the
-    forward peak (mu = 1 - 2 u^2)."""
+    forward peak (cos_theta = 1 - 2 u^2)."""
     u = np.linspace(0.0, 1.0, n)
-    mu = 1.0 - 2.0 * u * u
-    values = phase(mu)
+    cos_theta = 1.0 - 2.0 * u * u
+    values = phase(cos_theta)
     return 2.0 * math.pi * np.trapz(values * 4.0 * u, u)
 
 
@@ -158,22 +159,22 @@ def mie_table(r_eff_um: float = 10.0, v_eff: float = 0.1, wavelength_um: float =
     # theta grid: dense near the forward peak.
     t = np.linspace(0.0, 1.0, n_theta)
     theta = math.pi * t ** 2
-    mu = np.cos(theta)
+    cos_theta = np.cos(theta)
     radii = np.linspace(0.5, r_eff_um * (1 + 12 * v_eff), n_radii)
     shape = (1.0 - 3.0 * v_eff) / v_eff
     weights = radii ** shape * np.exp(-radii / (r_eff_um * v_eff))       # number density n(r)
-    total = np.zeros_like(mu)
+    total = np.zeros_like(cos_theta)
     norm = 0.0
     for r, w in zip(radii, weights):
         x = 2.0 * math.pi * r / wavelength_um
         qext, qsca, qback, g = miepython.efficiencies_mx(n_water, x)
-        p = miepython.i_unpolarized(n_water, x, mu, norm="one")          # integrates to 1 over the sphere
+        p = miepython.i_unpolarized(n_water, x, cos_theta, norm="one")          # integrates to 1 over the sphere
         c_sca = math.pi * r * r * qsca * w
         total += c_sca * p
         norm += c_sca
     values = total / norm
-    order = np.argsort(mu)
-    cos_sorted, values = mu[order], values[order]
+    order = np.argsort(cos_theta)
+    cos_sorted, values = cos_theta[order], values[order]
     values /= 2.0 * math.pi * np.trapz(values, cos_sorted)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, cos=cos_sorted, values=values)
