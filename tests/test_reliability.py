@@ -196,3 +196,42 @@ def test_bad_vdb_files_are_refused_with_one_line_naming_the_file(tmp_path):
         with pytest.raises(ValueError, match=reason) as info:
             volumes.from_vdb(path)
         assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def _png_header_only(path, width, height):
+    """A PNG of a few dozen bytes whose header claims ``width`` x ``height`` pixels, with none."""
+    import struct
+    import zlib
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b""))
+                     + chunk(b"IEND", b""))
+    return path
+
+
+def test_bad_maps_are_refused_with_one_line_naming_the_file(tmp_path):
+    from addon.core import maps
+    np.savez(tmp_path / "archive.npz", a=np.zeros((4, 4)))
+    renamed = tmp_path / "renamed.npy"
+    (tmp_path / "archive.npz").rename(renamed)
+    flat = tmp_path / "flat.npy"
+    np.save(flat, np.zeros((4, 4)))
+    complex_map = tmp_path / "complex.npy"
+    np.save(complex_map, np.zeros((4, 4), complex))
+    huge = _png_header_only(tmp_path / "huge.png", 100000, 100000)
+    for path, channel, reason in ((renamed, 0, "npz archive"), (flat, 3, "one channel"),
+                                  (complex_map, 0, "real numbers"), (huge, 0, "100000 x 100000")):
+        with pytest.raises(ValueError, match=reason) as info:
+            maps.read_image(path, channel)
+        assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_sizes_that_cannot_fit_in_memory_are_refused_up_front(tmp_path):
+    path = tmp_path / "sky.toml"
+    path.write_text("[terrain]\nfilter_radius_m = 1e9\n")
+    with pytest.raises(sky_mod.SkyFileError, match="terrain.filter_radius_m"):
+        sky_mod.load(path)
+    scene = R.RenderScene(R.Camera(), R.Sun(), [])
+    with pytest.raises(ValueError, match="200000 x 200000 needs about"):
+        R.render(scene, R.RenderSettings(), 200000, 200000)

@@ -19,25 +19,55 @@ if TYPE_CHECKING:
 
 
 
+# The largest map read (float64: 512 MiB); checked from the file's header before any pixel is decoded.
+MAX_MAP_PIXELS = 2 ** 26
+
+
+def _read_npy(path: Path, channel: int) -> np.ndarray:
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable .npy array ({exc})") from exc
+    if not isinstance(data, np.ndarray):
+        data.close()
+        raise ValueError(f"{path}: an .npz archive, not a .npy array: save the map with numpy.save")
+    if not (np.issubdtype(data.dtype, np.floating) or np.issubdtype(data.dtype, np.integer)
+            or data.dtype == np.bool_):
+        raise ValueError(f"{path}: a map must hold real numbers, this .npy holds {data.dtype}")
+    if data.ndim == 3:
+        if not 0 <= channel < data.shape[2]:
+            raise ValueError(f"{path}: has {data.shape[2]} channel(s), channel {channel} asked for")
+        data = data[..., channel]
+    elif channel != 0:
+        raise ValueError(f"{path}: a 2-D map has one channel, channel {channel} asked for")
+    if data.ndim != 2:
+        raise ValueError(f"{path}: a .npy map must be 2-D, got shape {data.shape}")
+    return data.astype(np.float64)
+
+
+def _one_line(text: str) -> str:
+    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
 def read_image(path: str, channel: int = 0) -> np.ndarray:
     """One channel of an image file (PNG, EXR, TIFF, ... or a 2-D ``.npy``) as float64, rows top to bottom."""
     path = Path(path)
     if path.suffix.lower() == ".npy":
-        data = np.load(path)
-        if data.ndim == 3:
-            data = data[..., channel]
-        if data.ndim != 2:
-            raise ValueError(f"{path}: a .npy map must be 2-D, got shape {data.shape}")
-        return data.astype(np.float64)
+        return _read_npy(path, channel)
     oiio = bundled.openimageio()
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise ValueError(f"{path}: cannot read image: {oiio.geterror()}")
+        raise ValueError(f"{path}: cannot read image: {_one_line(oiio.geterror())}")
     try:
         spec = inp.spec()
-        if channel >= spec.nchannels:
+        if not 0 <= channel < spec.nchannels:
             raise ValueError(f"{path}: has {spec.nchannels} channel(s), channel {channel} asked for")
+        if spec.width * spec.height > MAX_MAP_PIXELS:
+            raise ValueError(f"{path}: its header says {spec.width} x {spec.height} pixels, more than the "
+                             f"{MAX_MAP_PIXELS} a map may have; scale the map down")
         pixels = inp.read_image(0, 0, channel, channel + 1, "float")
+        if pixels is None:
+            raise ValueError(f"{path}: cannot read its pixels: {_one_line(oiio.geterror()) or 'truncated or corrupt'}")
     finally:
         inp.close()
     return np.asarray(pixels, np.float64).reshape(spec.height, spec.width)

@@ -529,7 +529,7 @@ def _terrain(t: _Table) -> Terrain:
     source = t.string("source", "none", ("none", "image"))
     terrain = Terrain(source=source,
                       height_range=t.pair("height_range", [0.0, 1000.0], -11000.0, 9000.0),
-                      filter_radius_m=t.number("filter_radius_m", 5000.0, 0.0))
+                      filter_radius_m=t.number("filter_radius_m", 5000.0, 0.0, 1.0e6))
     if source == "image":
         terrain.image = t.file("image")
     t.done()

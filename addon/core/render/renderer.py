@@ -35,6 +35,7 @@ __all__ = ["Camera", "Sun", "Terrain", "RenderSettings", "RenderScene", "RenderO
 
 MODES = ("full", "simplified")
 MAX_SHADOW_COARSENING = 2.0
+MAX_PIXELS = 2 ** 27            # the image buffers then take about 9 GiB
 
 
 @functools.cache
@@ -288,6 +289,10 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
     settings.check()
     if width < 1 or height < 1:
         raise ValueError(f"image size must be at least 1 x 1, got {width} x {height}")
+    if width * height > MAX_PIXELS:
+        raise ValueError(f"image size {width} x {height} needs about "
+                         f"{width * height * (it.IMAGE_CHANNELS + 4) * 8 / 2 ** 30:.0f} GiB; at most {MAX_PIXELS} "
+                         f"pixels (for example 16384 x 8192) are rendered at once")
     preset = settings.preset()
     scale = int(preset.get("pixel_step", 1))
     if scale > 1 and min(width, height) >= 2 * scale:
