@@ -113,3 +113,19 @@ def test_huge_domain_is_refused_before_allocating():
 def test_memory_estimate_covers_the_result(small_sky):
     result = bake.bake(small_sky)
     assert result.stats["memory_estimate_bytes"] >= result.sigma.nbytes + result.mu.nbytes
+
+
+def test_a_terrain_with_its_own_extent_is_laid_where_the_renderer_lays_it():
+    import dataclasses
+
+    from addon.core import sky as sky_mod
+    from addon.core import terrain as terrain_mod
+    domain = sky_mod.Domain(x=(-1000.0, 1000.0), y=(-1000.0, 1000.0), z=(0.0, 1000.0), voxel_size=100.0)
+    rng = np.random.default_rng(3)
+    t = sky_mod.Terrain(source="array", array=rng.uniform(0, 500, (10, 10)), filter_radius_m=0.0)
+    over_domain = terrain_mod.filtered_elevation(t, domain)
+    # Pixel centres of a 10 x 10 map over the domain lie 100 m inside its edges.
+    placed = dataclasses.replace(t, extent_x=(-900.0, 900.0), extent_y=(-900.0, 900.0))
+    np.testing.assert_allclose(terrain_mod.filtered_elevation(placed, domain), over_domain, atol=1e-9)
+    shifted = dataclasses.replace(t, extent_x=(100.0, 1900.0), extent_y=(-900.0, 900.0))
+    assert terrain_mod.filtered_elevation(shifted, domain)[:10].max() == 0.0      # west of the map: no terrain

@@ -160,8 +160,8 @@ class Terrain:
     array: object = None            # array: 2-D heights in metres, rows top (+y) to bottom
     height_range: tuple = (0.0, 1000.0)   # metres for image values 0 and 1
     filter_radius_m: float = 5000.0
-    extent_x: tuple = None          # metres from the first to the last column's centre; None: the domain's
-    extent_y: tuple = None          # ... from the last to the first row's
+    extent_x: tuple = None          # metres from the first to the last column's centre (the bake and the renderer);
+    extent_y: tuple = None          # ... from the last to the first row's.  None: the map covers the domain
 
     def height_map(self) -> np.ndarray:
         """The heights in metres, rows top (+y) to bottom; None without a terrain."""
