@@ -55,7 +55,7 @@ def _render(args):
     sky = sky_mod.load(args.sky)
     frames = _frames(args, sky)
     paths = [sequence.frame_path(args.output, f, len(frames)) for f in frames]
-    settings = from_sky.settings(sky, mode=args.mode, quality=args.quality)
+    settings = from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering)
     settings.procedural = args.procedural
     skies = [(f, sky.at_frame(f)) for f in frames]
     for (frame, sky_f, baked), path in zip(sequence.baked_frames(skies), paths):
@@ -68,7 +68,8 @@ def _render(args):
         if not (np.isfinite(out.rgb).all()):
             raise ValueError("the render produced non-finite values")
         path = image.write(out, path, exposure_ev=sky.render.exposure_ev, irradiance=sky.sun.irradiance)
-        print(f"wrote {path}: {args.width}x{args.height}, {settings.mode} mode, {settings.quality} quality, "
+        print(f"wrote {path}: {args.width}x{args.height}, {settings.mode} mode, {settings.scattering} scattering, "
+              f"{settings.quality} quality, "
               f"{out.stats['seconds']:.2f} s", file=sys.stderr)
     return 0
 
@@ -106,6 +107,8 @@ def parser():
     r.add_argument("--frames", metavar="A-B",
                    help="render frames A to B of the sky's animation; put #### in the output name for the number")
     r.add_argument("--mode", choices=("full", "simplified"), help="the paper's full or simplified mode")
+    r.add_argument("--scattering", choices=("multiple", "paper"),
+                   help="multiple scattering (the light solve), or the paper's single scattering plus mu A")
     r.add_argument("--quality", choices=("draft", "default", "high", "reference"), help="quality preset")
     r.add_argument("--procedural", action="store_true",
                    help="evaluate the clouds from the model at every sample instead of the baked grids (a "

@@ -6,8 +6,8 @@
    size (4x the final, and 8x), then renders it at the preview voxel size with the engine (what the viewport
    shows).
 2. Bakes the comparison sky (``--compare``, default the quickstart), sets up the matched world and sun and a
-   ground of the engine's albedo, and renders the same view with the engine (single scattering) and with
-   Cycles (path-traced multiple scattering), side by side.
+   ground of the engine's albedo, and renders the same view with the engine (multiple scattering by default)
+   and with Cycles (path-traced), side by side.
 Writes node_sky_preview.png, engine_vs_cycles.png and timings.json; ``--docs`` copies the pictures to docs/.
 """
 import argparse
@@ -124,7 +124,8 @@ def main(argv=None):
     scene.cycles.volume_bounces, scene.cycles.max_bounces = 16, 16
     timings["cycles_render_s"] = render(scene, out / "cycles.png", "CYCLES")
     side_by_side(out / "engine.png", out / "cycles.png", out / "engine_vs_cycles.png",
-                 ("Multigenre Sky engine (single scattering)", f"Cycles ({args.samples} samples, multiple scattering)"))
+                 ("Multigenre Sky engine (multiple scattering)",
+                  f"Cycles ({args.samples} samples, 16 volume bounces)"))
     (out / "timings.json").write_text(json.dumps(timings, indent=2))
     print(json.dumps(timings, indent=2))
     if args.docs:

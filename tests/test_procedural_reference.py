@@ -58,7 +58,7 @@ def test_model_reference_render_agrees_with_a_fine_grid():
     scene = from_sky.scene(s, procedural=True)
     outs = []
     for model in (False, True):
-        settings = from_sky.settings(s, quality="reference")
+        settings = from_sky.settings(s, quality="reference", scattering="paper")    # no photon noise
         settings.procedural = model
         outs.append(renderer.render(scene, settings, 24, 18).rgb)
     grid, model = outs

@@ -21,8 +21,10 @@ def slab_volume(sigma, z0, depth, dz=2.0, horizontal=20000.0, n_xy=8):
     return V.CloudVolume(s, np.ones_like(s), m, "slab")
 
 
-def clouds_only(**kw):
-    return R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, **kw)
+def clouds_only(scattering="paper", **kw):
+    """Only the clouds lit by the sun: the paper's single scattering has the analytic answers these tests use."""
+    return R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, scattering=scattering,
+                            **kw)
 
 
 def render_centre(volume, camera, sun, settings, size=1):
@@ -206,8 +208,9 @@ def test_simplified_mode_drops_cloud_shadows_on_the_air():
     m[:3, 3] = (-300000.0, -300000.0, 2000.0)
     scene = R.RenderScene(R.Camera.look_at((0, 0, 100), (0, 1000, 100)), R.Sun(60, 0),
                           [V.CloudVolume(s, np.ones_like(s), m)])
-    full = R.render(scene, R.RenderSettings(mode="full", quality="draft", ground=False), 8, 8)
-    simple = R.render(scene, R.RenderSettings(mode="simplified", quality="draft", ground=False), 8, 8)
+    paper = {"quality": "draft", "ground": False, "scattering": "paper"}
+    full = R.render(scene, R.RenderSettings(mode="full", **paper), 8, 8)
+    simple = R.render(scene, R.RenderSettings(mode="simplified", **paper), 8, 8)
     assert simple.rgb.mean() > 1.5 * full.rgb.mean()
 
 
@@ -217,6 +220,8 @@ def test_bad_settings_are_rejected():
         R.render(scene, R.RenderSettings(mode="fast"), 4, 4)
     with pytest.raises(ValueError, match="quality"):
         R.render(scene, R.RenderSettings(quality="ultra"), 4, 4)
+    with pytest.raises(ValueError, match="scattering"):
+        R.render(scene, R.RenderSettings(scattering="double"), 4, 4)
     with pytest.raises(ValueError, match="image size"):
         R.render(scene, R.RenderSettings(), 0, 4)
     with pytest.raises(ValueError, match="unknown quality settings"):

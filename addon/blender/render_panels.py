@@ -27,6 +27,7 @@ class MULTIGENRE_PT_render(_EnginePanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.prop(p, "mode")
+        layout.prop(p, "scattering")
         layout.prop(p, "quality")
         layout.prop(p, "phase")
         if p.phase == "JENDERSIE_DEON":

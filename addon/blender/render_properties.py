@@ -8,6 +8,10 @@ class MULTIGENRE_PG_render(bpy.types.PropertyGroup):
         ("FULL", "Full", "Cloud transmittance on the atmosphere's sun rays too: clouds shadow the air"),
         ("SIMPLIFIED", "Simplified", "The atmosphere's sun rays ignore clouds; cloud work is skipped where "
                                      "sigma is 0 (faster)")])
+    scattering: EnumProperty(name="Scattering", default="MULTIPLE", items=[
+        ("MULTIPLE", "Multiple", "Light scattered many times inside the clouds, the sky's and the ground's light "
+                                 "through them (a photon light solve per frame)"),
+        ("PAPER", "Paper", "The paper's model: single scattering of the sun plus mu * A")])
     quality: EnumProperty(name="Quality", default="DEFAULT", items=[
         ("DRAFT", "Draft", "Coarse steps and a coarse shadow volume"),
         ("DEFAULT", "Default", "About 1 % from the reference on the mixed sky"),

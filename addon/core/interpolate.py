@@ -16,14 +16,14 @@ if TYPE_CHECKING:
 
 def clamped_cells(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For fractional indices u on n nodes, clamped to [0, n - 1]: the lower and upper nodes and the weight of
-    the upper one (numpy arrays; ``_cell`` is the kernels' scalar form)."""
+    the upper one (numpy arrays; ``clamped_cell`` is the kernels' scalar form)."""
     u = np.clip(u, 0.0, n - 1.0)
     i0 = np.minimum(np.floor(u).astype(np.int64), n - 2 if n > 1 else 0)
     return i0, np.minimum(i0 + 1, n - 1), u - i0
 
 
 @njit(inline="always", cache=True)
-def _cell(u: float, n: int) -> tuple[int, int, float]:
+def clamped_cell(u: float, n: int) -> tuple[int, int, float]:
     """Lower node and weight of a fractional index u on n nodes, clamped to [0, n - 1]."""
     u = min(max(u, 0.0), n - 1.0)
     i0 = min(int(u), max(n - 2, 0))
@@ -33,8 +33,8 @@ def _cell(u: float, n: int) -> tuple[int, int, float]:
 @njit(cache=True)
 def bilinear(field: np.ndarray, u: float, v: float) -> float:
     """field[u, v] of a 2-D array, bilinear."""
-    i0, i1, ti = _cell(u, field.shape[0])
-    j0, j1, tj = _cell(v, field.shape[1])
+    i0, i1, ti = clamped_cell(u, field.shape[0])
+    j0, j1, tj = clamped_cell(v, field.shape[1])
     return ((field[i0, j0] * (1.0 - tj) + field[i0, j1] * tj) * (1.0 - ti)
             + (field[i1, j0] * (1.0 - tj) + field[i1, j1] * tj) * ti)
 
@@ -42,8 +42,8 @@ def bilinear(field: np.ndarray, u: float, v: float) -> float:
 @njit(cache=True)
 def bilinear_rgb(field: np.ndarray, u: float, v: float) -> tuple[float, float, float]:
     """field[u, v, :] of an (n, m, 3) array, bilinear: three channels that share their cell."""
-    i0, i1, ti = _cell(u, field.shape[0])
-    j0, j1, tj = _cell(v, field.shape[1])
+    i0, i1, ti = clamped_cell(u, field.shape[0])
+    j0, j1, tj = clamped_cell(v, field.shape[1])
     a, b, c, d = (1.0 - ti) * (1.0 - tj), (1.0 - ti) * tj, ti * (1.0 - tj), ti * tj
     return (a * field[i0, j0, 0] + b * field[i0, j1, 0] + c * field[i1, j0, 0] + d * field[i1, j1, 0],
             a * field[i0, j0, 1] + b * field[i0, j1, 1] + c * field[i1, j0, 1] + d * field[i1, j1, 1],
@@ -53,9 +53,9 @@ def bilinear_rgb(field: np.ndarray, u: float, v: float) -> tuple[float, float, f
 @njit(cache=True)
 def trilinear(field: np.ndarray, u: float, v: float, w: float) -> float:
     """field[u, v, w] of a 3-D array, trilinear."""
-    i0, i1, ti = _cell(u, field.shape[0])
-    j0, j1, tj = _cell(v, field.shape[1])
-    k0, k1, tk = _cell(w, field.shape[2])
+    i0, i1, ti = clamped_cell(u, field.shape[0])
+    j0, j1, tj = clamped_cell(v, field.shape[1])
+    k0, k1, tk = clamped_cell(w, field.shape[2])
     near = ((field[i0, j0, k0] * (1.0 - tk) + field[i0, j0, k1] * tk) * (1.0 - tj)
             + (field[i0, j1, k0] * (1.0 - tk) + field[i0, j1, k1] * tk) * tj)
     far = ((field[i1, j0, k0] * (1.0 - tk) + field[i1, j0, k1] * tk) * (1.0 - tj)

@@ -222,6 +222,10 @@ class Camera:
     def look_at(cls, position: tuple[float, float, float], target: tuple[float, float, float], **kw) -> Camera:
         return cls(position=tuple(map(float, position)), target=tuple(map(float, target)), **kw)
 
+    def world_position(self) -> np.ndarray:
+        """Where the camera is, metres (2 m above the origin when not given)."""
+        return np.array(self.position or (0.0, 0.0, 2.0), float)
+
     def world_rotation(self) -> np.ndarray:
         if self.rotation is not None:
             return np.asarray(self.rotation, float)
@@ -245,6 +249,7 @@ class Camera:
 class RenderSpec:
     mode: str = "full"                   # full | simplified
     quality: str = "default"             # draft | default | high | reference
+    scattering: str = "multiple"         # multiple | paper
     phase: str = "jendersie_deon"
     droplet_diameter_um: float = 20.0
     g: float = 0.85
@@ -476,6 +481,7 @@ def _render(t: _Table) -> RenderSpec:
     r = RenderSpec(
         mode=t.string("mode", "full", ("full", "simplified")),
         quality=t.string("quality", "default", ("draft", "default", "high", "reference")),
+        scattering=t.string("scattering", "multiple", ("multiple", "paper")),
         phase=t.string("phase", "jendersie_deon", PHASE_FUNCTIONS),
         droplet_diameter_um=t.number("droplet_diameter_um", 20.0, 5.0, 50.0),
         g=t.number("g", 0.85, -0.999, 0.999),

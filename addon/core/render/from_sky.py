@@ -22,9 +22,10 @@ def camera(sky: Sky) -> Camera:
     return sky.camera.for_domain(sky.domain)
 
 
-def settings(sky: Sky, mode: str | None = None, quality: str | None = None) -> RenderSettings:
+def settings(sky: Sky, mode: str | None = None, quality: str | None = None,
+             scattering: str | None = None) -> RenderSettings:
     r = sky.render
-    return R.RenderSettings(mode=mode or r.mode, quality=quality or r.quality,
+    return R.RenderSettings(mode=mode or r.mode, quality=quality or r.quality, scattering=scattering or r.scattering,
                             phase=ph.Phase(r.phase, g=r.g, diameter_um=r.droplet_diameter_um),
                             atmosphere=r.atmosphere, ambient=r.ambient, ground_albedo=r.ground_albedo)
 

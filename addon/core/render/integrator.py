@@ -241,6 +241,37 @@ def j_cl_source(c: int, ray: Ray, sigma_cl: float, mu: float, t_cl_sun: float, l
 
 
 @njit(cache=True)
+def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The light solve's scattered light towards the camera at p, per unit sigma (RGB), trilinear between the
+    coarse cells' centres (light_solve.py)."""
+    field = lighting.scattered
+    o, cell = lighting.scattered_origin, lighting.scattered_cell
+    i0, i1, fi = interpolate.clamped_cell((x - o[0]) / cell - 0.5, field.shape[0])
+    j0, j1, fj = interpolate.clamped_cell((y - o[1]) / cell - 0.5, field.shape[1])
+    k0, k1, fk = interpolate.clamped_cell((z - o[2]) / cell - 0.5, field.shape[2])
+    r, g, b = 0.0, 0.0, 0.0
+    for corner in range(8):
+        i, wi = (i1, fi) if corner & 1 else (i0, 1.0 - fi)
+        j, wj = (j1, fj) if corner & 2 else (j0, 1.0 - fj)
+        k, wk = (k1, fk) if corner & 4 else (k0, 1.0 - fk)
+        weight = wi * wj * wk
+        if weight > 0.0:
+            v = field[i, j, k]
+            r += weight * v[0]
+            g += weight * v[1]
+            b += weight * v[2]
+    return r, g, b
+
+
+@njit(inline="always", cache=True)
+def j_ms_source(c: int, ray: Ray, sigma_cl: float, t_cl_sun: float, scattered: tuple[float, float, float],
+                lighting: Lighting) -> float:
+    """The multiple-scattering integrand at p, channel c, without T(o, p): the sun's single scattering and the
+    light solve's scattered light, sigma_s_cl(p) (P_cl(theta) T_cl(p, sun) L_sun_cl + J(p))."""
+    return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + scattered[c])
+
+
+@njit(cache=True)
 def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: Settings, lighting: Lighting,
          shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> tuple[Path, float]:
     """One step of equations 4 and 5, from t to t + dt, with the sources at the step's midpoint p:
@@ -265,6 +296,9 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
         air = _air(x, y, z, tm, lighting)
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
     mu_a = mu if settings.ambient else 0.0
+    scattered = (0.0, 0.0, 0.0)
+    if settings.multiple and sigma_cl > 0.0:
+        scattered = scattered_in(lighting, x, y, z)
     j_atm, j_cl, transmittance = path.j_atm, path.j_cl, path.transmittance
     for c in range(3):
         s_atm = 0.0
@@ -272,7 +306,10 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
         if settings.atmosphere:
             s_atm = j_atm_source(c, ray, air, t_cl_sun_air, lighting)
             sigma_t = air.extinction[c] + sigma_cl
-        s_cl = j_cl_source(c, ray, sigma_cl, mu_a, t_cl_sun, lighting)
+        if settings.multiple:
+            s_cl = j_ms_source(c, ray, sigma_cl, t_cl_sun, scattered, lighting)
+        else:
+            s_cl = j_cl_source(c, ray, sigma_cl, mu_a, t_cl_sun, lighting)
         tau = sigma_t * dt
         if tau > 1e-12:
             step_t = math.exp(-tau)
@@ -421,10 +458,25 @@ def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Medi
     t_atm_sun = air_sun_transmittance(lighting, x, y, z) if media.settings.atmosphere else (1.0, 1.0, 1.0)
     t_cl_sun = sun_cloud_transmittance(x, y, z, media.settings.exact_ground_shadow, media.settings, lighting,
                                        media.shadow, media.clouds, media.model)
-    e, a, sky = lighting.sun_irradiance, ground.albedo, ground.sky_irradiance
+    e, a = lighting.sun_irradiance, ground.albedo
+    s = ground.sky_irradiance
+    sky = ground_scattered(lighting, x, y, s) if media.settings.multiple else (s[0], s[1], s[2])
     return (a[0] / math.pi * (e[0] * cos_n * t_atm_sun[0] * t_cl_sun + sky[0]),
             a[1] / math.pi * (e[1] * cos_n * t_atm_sun[1] * t_cl_sun + sky[1]),
             a[2] / math.pi * (e[2] * cos_n * t_atm_sun[2] * t_cl_sun + sky[2]))
+
+
+@njit(cache=True)
+def ground_scattered(lighting: Lighting, x: float, y: float, clear: np.ndarray) -> tuple[float, float, float]:
+    """The ground's diffuse irradiance in the multiple-scattering model: the light solve's (sky light and light
+    scattered by the clouds) over its grid, the clear sky's ``clear`` beyond it."""
+    field = lighting.scattered_ground
+    nx, ny = field.shape[0], field.shape[1]
+    o, cell = lighting.scattered_origin, lighting.scattered_cell
+    u, v = (x - o[0]) / cell, (y - o[1]) / cell
+    if u < 0.0 or v < 0.0 or u > nx or v > ny:
+        return clear[0], clear[1], clear[2]
+    return interpolate.bilinear_rgb(field, u - 0.5, v - 0.5)
 
 
 @njit(cache=True)

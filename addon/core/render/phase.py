@@ -142,6 +142,13 @@ def sphere_integral(phase: Phase, n: int = 200001) -> float:
     return 2.0 * math.pi * np.trapz(values * 4.0 * u, u)
 
 
+def mean_cosine(phase: Phase, n: int = 200001) -> float:
+    """g = 2 pi * integral of cos(theta) times the phase function, on sphere_integral's grid."""
+    u = np.linspace(0.0, 1.0, n)
+    cos_theta = 1.0 - 2.0 * u * u
+    return float(2.0 * math.pi * np.trapz(phase(cos_theta) * cos_theta * 4.0 * u, u))
+
+
 # ------------------------------------------------------------------ exact Lorenz-Mie reference
 
 def mie_table(r_eff_um: float = 10.0, v_eff: float = 0.1, wavelength_um: float = 0.55, n_water: float = 1.333,

@@ -34,6 +34,12 @@ class Lighting(NamedTuple):
     l_sun_cl: np.ndarray        # (3,) sunlight reaching the clouds, L_sun^cl
     ambient: np.ndarray         # (3,) ambient sky light at the clouds, A
     air_transmittance: np.ndarray   # (heights, angles, 3) sun transmittance of the air, T_atm(p, sun)
+    # The light solve (multiple scattering, light_solve.py) on a coarse grid whose cell (i, j, k) spans
+    # scattered_origin + (i, j, k) * scattered_cell, and on the ground under it.
+    scattered: np.ndarray       # (nx, ny, nz, 3) float32: scattered light towards the camera per unit sigma
+    scattered_ground: np.ndarray    # (nx, ny, 3) float32: the ground's scattered and sky irradiance
+    scattered_origin: np.ndarray    # (3,)
+    scattered_cell: float
 
 
 class ShadowVolume(NamedTuple):
@@ -76,6 +82,7 @@ class Settings(NamedTuple):
     atmosphere_steps: int
     transmittance_min: float    # rays stop when every channel of T falls below this
     full: bool                  # clouds shadow the air's sun rays (full mode)
+    multiple: bool              # the multiple-scattering model (the light solve); else the paper's mu A
     ambient: bool
     clouds: bool
     atmosphere: bool

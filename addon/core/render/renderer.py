@@ -21,8 +21,8 @@ from ..interpolate import clamped_cells
 from ..sky import Camera, Sun, Terrain
 from . import atmosphere as atm
 from . import integrator as it
+from . import light_solve, records
 from . import phase as ph
-from . import records
 from . import volumes as vol
 
 if TYPE_CHECKING:
@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["Camera", "Sun", "Terrain", "RenderSettings", "RenderScene", "RenderOutput", "render"]
 
 MODES = ("full", "simplified")
+SCATTERING = ("multiple", "paper")
 MAX_SHADOW_COARSENING = 2.0
 MAX_PIXELS = 2 ** 27            # the image buffers then take about 9 GiB
 
@@ -48,6 +49,7 @@ def quality_presets() -> dict[str, dict[str, float | str]]:
 class RenderSettings:
     mode: str = "full"
     quality: str = "default"
+    scattering: str = "multiple"    # the light solve's multiple scattering, or the paper's mu A (light_solve.py)
     phase: ph.Phase = field(default_factory=ph.Phase)
     atmosphere: bool = True
     ambient: bool = True
@@ -69,6 +71,8 @@ class RenderSettings:
     def check(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.scattering not in SCATTERING:
+            raise ValueError(f"scattering must be one of {', '.join(SCATTERING)}, got {self.scattering!r}")
         if self.quality not in quality_presets():
             raise ValueError(f"quality must be one of {', '.join(quality_presets())}, got {self.quality!r}")
 
@@ -102,7 +106,7 @@ def camera_record(camera: Camera, width: int, height: int) -> records.Camera:
     fit = c.sensor_fit
     if fit == "AUTO":
         fit = "HORIZONTAL" if width >= height else "VERTICAL"
-    position = np.array(c.position or (0.0, 0.0, 2.0), float)
+    position = c.world_position()
     return records.Camera(position, np.ascontiguousarray(c.world_rotation(), float), c.type == "equirectangular",
                           c.sensor_mm / c.focal_mm, np.array(c.shift, float), fit != "HORIZONTAL",
                           float(c.clip[0]), float(c.clip[1]))
@@ -214,6 +218,7 @@ def settings_record(settings: RenderSettings, preset: dict[str, float | str],
         atmosphere_steps=int(preset["atmosphere_steps"]),
         transmittance_min=float(preset["transmittance_min"]),
         full=settings.mode == "full",
+        multiple=settings.scattering == "multiple",
         ambient=bool(settings.ambient),
         clouds=bool(settings.clouds and packed.count),
         atmosphere=bool(settings.atmosphere),
@@ -237,12 +242,14 @@ def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolum
     if packed.count:
         ref = 0.5 * (packed.clouds.box_min + packed.clouds.box_max)
     else:
-        ref = np.array(scene.camera.position or (0.0, 0.0, 2.0), float)
+        ref = scene.camera.world_position()
     t_ref = np.ones(3)
     if settings.atmosphere:
         atm.lut_transmittance(lut, ref[0], ref[1], ref[2], *direction, t_ref)
+    none = light_solve.empty_field()
     lighting = records.Lighting(direction, e_sun, math.cos(sun.angular_radius),
-                                2.0 * math.pi * (1.0 - math.cos(sun.angular_radius)), e_sun * t_ref, np.zeros(3), lut)
+                                2.0 * math.pi * (1.0 - math.cos(sun.angular_radius)), e_sun * t_ref, np.zeros(3), lut,
+                                none.values, none.ground, none.origin, none.cell)
     albedo = np.asarray(settings.ground_albedo, float)
     sky_irradiance = np.zeros(3)
     if settings.atmosphere and (settings.ambient or settings.ground):
@@ -268,7 +275,26 @@ def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolum
             # cloud samples march exact sun rays instead.
             st = st._replace(exact_cloud_shadow=True)
     terrain = scene.terrain if settings.ground else None
-    return lighting, shadow, ground_record(terrain, albedo, sky_irradiance), st
+    ground = ground_record(terrain, albedo, sky_irradiance)
+    if st.multiple and packed.count and st.clouds:
+        lighting = _light_solve(scene, settings, lighting, packed, model, ground,
+                                sky_irradiance if settings.ambient else np.zeros(3), preset)
+    return lighting, shadow, ground, st
+
+
+def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lighting, packed: PackedVolumes,
+                 model: Model | None, ground: Ground, sky_irradiance: np.ndarray,
+                 preset: dict[str, float | str]) -> Lighting:
+    """The lighting with the light solve's field: the sun at the clouds, a uniform sky giving the clear sky's
+    irradiance, the ground flat at the terrain's lowest height (or sea level), black when the ground is off."""
+    p = settings.phase
+    phase = records.Phase(p.kind, p.params, p.cos_table, p.values)
+    albedo = ground.albedo if settings.ground else np.zeros(3)
+    field = light_solve.solve(packed.clouds, model, packed.min_voxel, scene.camera.world_position(),
+                              lighting.sun_direction, lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
+                              ph.mean_cosine(p, 20001), preset, ground.h_min if ground.terrain else 0.0)
+    return lighting._replace(scattered=field.values, scattered_ground=field.ground, scattered_origin=field.origin,
+                             scattered_cell=field.cell)
 
 
 def _procedural(scene: RenderScene, settings: RenderSettings) -> Model | None:
@@ -325,5 +351,6 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
             progress(row1 / height)
     stats = {"seconds": time.perf_counter() - t0, "precompute_seconds": t_pre, "cancelled": cancelled,
              "l_sun_cl": lighting.l_sun_cl.tolist(), "ambient": lighting.ambient.tolist(), "width": width,
-             "height": height, "mode": settings.mode, "quality": settings.quality}
+             "height": height, "mode": settings.mode, "quality": settings.quality,
+             "scattering": settings.scattering}
     return RenderOutput(np.ascontiguousarray(rgb), np.ascontiguousarray(trans), np.ascontiguousarray(depth), stats)

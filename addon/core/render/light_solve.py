@@ -1,0 +1,443 @@
+"""The light solve of the ``multiple`` scattering model: the clouds' scattered light on a coarse grid, per frame.
+
+Single scattering of the sun stays exact on the camera's rays (the first term of equation 5).  What it leaves
+out, light scattered more than once and the sky's and the ground's light inside the clouds, comes from here.
+Photons of the sun and of the sky are traced through a coarse copy of the clouds (each cell the mean sigma of its
+voxels) down to a Lambertian ground, scattering by Henyey-Greenstein of the cloud phase function's mean cosine g.
+Each straight piece of a photon's path, of power w, length l and direction w_in, adds to its cell
+
+    J(cell) += w l P_cl(w_in . w_cam) / V_cell,   w_cam the direction from the cell's centre to the camera,
+
+so J is the light the cell's scattered field sends towards the camera per unit sigma, with the exact phase
+function (a few stored moments of the field cannot hold a cloud's forward peak: a two-moment reading was 65-230 %
+too bright on slabs).  A camera sample with scattering coefficient sigma adds sigma J (trilinear between cell
+centres) to the source of equation 5, in place of the paper's mu A.  The photons of the sun count once scattered
+(their unscattered light is the camera's exact single scattering); those of the sky always.  The ground's tally is
+its scattered and sky irradiance.  Transport is exact but for the coarse cells, the Henyey-Greenstein scattering
+inside the solve and the photons' noise; benchmarks/scattering.py measures the error.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, NamedTuple
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from . import integrator as it
+from . import phase as ph
+from . import volumes as vol
+
+if TYPE_CHECKING:
+    from ..model import Model
+    from .records import Clouds, Phase
+
+BATCH = 4096                    # photons per batch; each batch has its own random stream
+MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are capped (a safeguard, never reached)
+# After this many scatterings a photon's direction has forgotten where it came from (g^30 < 0.01 for g = 0.85),
+# and it goes on in the similar medium of the diffusion regime: sigma (1 - g), isotropic, which has the same
+# transport mean free path at a (1 - g)-th of the collisions (van de Hulst's similarity relation).
+SIMILARITY_ORDER = 30
+
+
+class LightGrid(NamedTuple):
+    """The coarse grid of the light solve: cell (i, j, k) spans origin + (i, j, k) * cell .. + cell; its bottom
+    face lies on the ground (z = origin[2]), which reflects with ``albedo``.  Flat (no nested records): the
+    parallel kernels take it."""
+    sigma: np.ndarray           # (nx, ny, nz) mean scattering coefficient, 1/m
+    empty: np.ndarray           # (nx, ny, nz) int16: cells to the nearest cell with sigma > 0 (Chebyshev, capped)
+    origin: np.ndarray          # (3,)
+    cell: float
+    albedo: np.ndarray          # (3,) the ground's
+    g: float                    # mean cosine of the photons' Henyey-Greenstein scattering
+    camera: np.ndarray          # (3,) where the field is seen from
+    phase_kind: int             # the cloud phase function (records.Phase) for the light towards the camera
+    phase_params: np.ndarray
+    phase_cos: np.ndarray
+    phase_values: np.ndarray
+
+
+class Field(NamedTuple):
+    """What the solve gives, RGB: per cell the scattered light towards the camera per unit sigma (W/m^2/sr), and
+    the ground's scattered and sky irradiance (W/m^2); the red channel's power balance (W): what entered the
+    box, left it, and was absorbed by the ground."""
+    values: np.ndarray          # (nx, ny, nz, 3) float32
+    ground: np.ndarray          # (nx, ny, 3) float32
+    origin: np.ndarray
+    cell: float
+    power: dict = {}
+
+
+def empty_field() -> Field:
+    return Field(np.zeros((1, 1, 1, 3), np.float32), np.zeros((1, 1, 3), np.float32), np.zeros(3), 1.0, {})
+
+
+@njit(inline="always", cache=True)
+def _uniform(state: np.uint64) -> tuple[np.uint64, float]:
+    """splitmix64: the next state and a float in (0, 1)."""
+    state = state + np.uint64(0x9E3779B97F4A7C15)
+    z = state
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return state, ((z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+@njit(inline="always", cache=True)
+def _basis(dx: float, dy: float, dz: float) -> tuple[float, float, float, float, float, float]:
+    """Two unit vectors perpendicular to d and to each other."""
+    if abs(dz) < 0.9:
+        ux, uy, uz = -dy, dx, 0.0
+    else:
+        ux, uy, uz = 0.0, -dz, dy
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / n, uy / n, uz / n
+    return ux, uy, uz, dy * uz - dz * uy, dz * ux - dx * uz, dx * uy - dy * ux
+
+
+@njit(inline="always", cache=True)
+def _turn(dx: float, dy: float, dz: float, cos_t: float, phi: float) -> tuple[float, float, float]:
+    """The direction at angle acos(cos_t) from d, at azimuth phi about it."""
+    ux, uy, uz, vx, vy, vz = _basis(dx, dy, dz)
+    sin_t = math.sqrt(max(0.0, 1.0 - cos_t * cos_t))
+    a, b = sin_t * math.cos(phi), sin_t * math.sin(phi)
+    x, y, z = cos_t * dx + a * ux + b * vx, cos_t * dy + a * uy + b * vy, cos_t * dz + a * uz + b * vz
+    n = math.sqrt(x * x + y * y + z * z)
+    return x / n, y / n, z / n
+
+
+@njit(inline="always", cache=True)
+def hg_cos(g: float, xi: float) -> float:
+    """cos(theta) drawn from Henyey-Greenstein of mean cosine g (xi uniform in (0, 1))."""
+    if abs(g) < 1e-4:
+        return 1.0 - 2.0 * xi
+    s = (1.0 - g * g) / (1.0 - g + 2.0 * g * xi)
+    return max(-1.0, min(1.0, (1.0 + g * g - s * s) / (2.0 * g)))
+
+
+@njit(cache=True)
+def coarse_sigma(out: np.ndarray, origin: np.ndarray, cell: float, sub: int, clouds: Clouds,
+                 model: Model | None) -> None:
+    """out[i, j, k]: the mean sigma over sub^3 points of each coarse cell (unoccupied points count as 0)."""
+    nx, ny, nz = out.shape
+    for n in prange(nx * ny):
+        i, j = n // ny, n % ny
+        for k in range(nz):
+            total = 0.0
+            for a in range(sub):
+                x = origin[0] + (i + (a + 0.5) / sub) * cell
+                for b in range(sub):
+                    y = origin[1] + (j + (b + 0.5) / sub) * cell
+                    for c in range(sub):
+                        z = origin[2] + (k + (c + 0.5) / sub) * cell
+                        if vol.occupied(clouds, x, y, z):
+                            s, _ = it.cloud_values(clouds, model, x, y, z)
+                            total += s
+            out[i, j, k] = total / (sub * sub * sub)
+
+
+# The additive recurrence of Roberts' R3 sequence (1 / phi, 1 / phi^2, 1 / phi^3, phi^4 = phi + 1): the sun's
+# photons enter at well-spread points, which lowers the noise of the low orders of scattering.
+R3 = (0.8191725133961645, 0.6710436067037893, 0.5497004779019703)
+
+
+@njit(inline="always", cache=True)
+def _entry(grid: LightGrid, dx: float, dy: float, dz: float, face: int, u: float,
+           v: float) -> tuple[float, float, float]:
+    """The point (u, v) in [0, 1)^2 of one face of the grid's box (0, 1, 2: the face crossed first by direction d
+    along x, y or z), nudged inside."""
+    nx, ny, nz = grid.sigma.shape
+    lx, ly, lz = nx * grid.cell, ny * grid.cell, nz * grid.cell
+    ox, oy, oz = grid.origin[0], grid.origin[1], grid.origin[2]
+    eps = 1e-7 * grid.cell
+    if face == 0:
+        x = ox + eps if dx > 0.0 else ox + lx - eps
+        return x, oy + u * ly, oz + v * lz
+    if face == 1:
+        y = oy + eps if dy > 0.0 else oy + ly - eps
+        return ox + u * lx, y, oz + v * lz
+    z = oz + eps if dz > 0.0 else oz + lz - eps
+    return ox + u * lx, oy + v * ly, z
+
+
+@njit(inline="always", cache=True)
+def _box_exit(grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float,
+              dz: float) -> tuple[float, bool]:
+    """Distance from a point inside the box to its boundary along d, and whether that is the ground."""
+    nx, ny, nz = grid.sigma.shape
+    o, cell = grid.origin, grid.cell
+    tx = ((o[0] + nx * cell - x) / dx if dx > 0.0 else (o[0] - x) / dx) if dx != 0.0 else math.inf
+    ty = ((o[1] + ny * cell - y) / dy if dy > 0.0 else (o[1] - y) / dy) if dy != 0.0 else math.inf
+    tz = ((o[2] + nz * cell - z) / dz if dz > 0.0 else (o[2] - z) / dz) if dz != 0.0 else math.inf
+    t = max(0.0, min(tx, ty, tz))
+    return t, tz <= tx and tz <= ty and dz < 0.0
+
+
+@njit(inline="always", cache=True)
+def _cell_of(grid: LightGrid, x: float, y: float, z: float) -> tuple[int, int, int]:
+    nx, ny, nz = grid.sigma.shape
+    o, cell = grid.origin, grid.cell
+    return (min(nx - 1, max(0, int((x - o[0]) / cell))), min(ny - 1, max(0, int((y - o[1]) / cell))),
+            min(nz - 1, max(0, int((z - o[2]) / cell))))
+
+
+@njit(inline="always", cache=True)
+def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float, dy: float, dz: float,
+           w0: float, w1: float, w2: float, length: float) -> None:
+    """Add a straight piece of path to J of its cell: w l P_cl(w_in . w_cam)."""
+    o, cell = grid.origin, grid.cell
+    cx = o[0] + (i + 0.5) * cell - grid.camera[0]
+    cy = o[1] + (j + 0.5) * cell - grid.camera[1]
+    cz = o[2] + (k + 0.5) * cell - grid.camera[2]
+    n = math.sqrt(cx * cx + cy * cy + cz * cz)
+    if n > 0.0:         # the scattering angle's cosine: w_in . w_cam, w_cam = -c / |c|
+        p = ph.evaluate(grid.phase_kind, grid.phase_params, grid.phase_cos, grid.phase_values,
+                        -(dx * cx + dy * cy + dz * cz) / n) * length
+        cv = tally[i, j, k]
+        cv[0] += w0 * p
+        cv[1] += w1 * p
+        cv[2] += w2 * p
+
+
+COLLIDED, GROUND, LEFT = 1, 2, 3
+
+
+@njit(cache=True)
+def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float, dz: float,
+           w: tuple[float, float, float], scattered: bool, tally: np.ndarray, ground: np.ndarray,
+           flux: np.ndarray) -> np.uint64:
+    """Follow one photon of power w (RGB, W) from (x, y, z) along d until it leaves the box; add its path (once
+    scattered) to tally, its ground hits to ground, and to flux (red channel) the power that leaves the box [0]
+    and that the ground absorbs [1].  Far from the clouds (grid.empty >= 2) it flies through many cells at once."""
+    nx, ny, nz = grid.sigma.shape
+    cell = grid.cell
+    ox, oy, oz = grid.origin[0], grid.origin[1], grid.origin[2]
+    w0, w1, w2 = w
+    start = max(w0, w1, w2)
+    g, scale = grid.g, 1.0
+    for order in range(MAX_EVENTS):
+        if order == SIMILARITY_ORDER:
+            g, scale = 0.0, 1.0 - grid.g
+        state, xi = _uniform(state)
+        remaining = -math.log(xi) / scale       # optical distance (of the unscaled medium) to the next collision
+        i, j, k = _cell_of(grid, x, y, z)
+        event = 0
+        while event == 0:
+            empty = grid.empty[i, j, k]
+            if empty >= 2:                      # no cloud within empty - 1 cells
+                jump = (empty - 1) * cell
+                t_exit, to_ground = _box_exit(grid, x, y, z, dx, dy, dz)
+                if t_exit <= jump:
+                    x, y, z = x + t_exit * dx, y + t_exit * dy, z + t_exit * dz
+                    event = GROUND if to_ground else LEFT
+                else:
+                    x, y, z = x + jump * dx, y + jump * dy, z + jump * dz
+                    i, j, k = _cell_of(grid, x, y, z)
+                continue
+            tx = ((i + (1 if dx > 0.0 else 0)) * cell + ox - x) / dx if dx != 0.0 else math.inf
+            ty = ((j + (1 if dy > 0.0 else 0)) * cell + oy - y) / dy if dy != 0.0 else math.inf
+            tz = ((k + (1 if dz > 0.0 else 0)) * cell + oz - z) / dz if dz != 0.0 else math.inf
+            length = max(0.0, min(tx, ty, tz))
+            s = grid.sigma[i, j, k]
+            if s * length > remaining:
+                length = remaining / s
+                event = COLLIDED
+            if scattered and length > 0.0:
+                _tally(grid, tally, i, j, k, dx, dy, dz, w0, w1, w2, length)
+            x, y, z = x + length * dx, y + length * dy, z + length * dz
+            if event == COLLIDED:
+                break
+            remaining -= s * length
+            if tx <= ty and tx <= tz:
+                i += 1 if dx > 0.0 else -1
+                if i < 0 or i >= nx:
+                    event = LEFT
+            elif ty <= tz:
+                j += 1 if dy > 0.0 else -1
+                if j < 0 or j >= ny:
+                    event = LEFT
+            else:
+                k += 1 if dz > 0.0 else -1
+                if k >= nz:
+                    event = LEFT
+                elif k < 0:
+                    event = GROUND
+        if event == LEFT:
+            flux[0] += w0
+            return state
+        if event == GROUND:     # tally (the unscattered sunlight is the camera's exact direct sun), reflect
+            z = oz
+            i, j, _ = _cell_of(grid, x, y, z)
+            if scattered:
+                ground[i, j, 0] += w0
+                ground[i, j, 1] += w1
+                ground[i, j, 2] += w2
+            flux[1] += w0 * (1.0 - grid.albedo[0])
+            w0, w1, w2 = w0 * grid.albedo[0], w1 * grid.albedo[1], w2 * grid.albedo[2]
+            strongest = max(w0, w1, w2)
+            if strongest < 0.1 * start:         # Russian roulette
+                survive = strongest / (0.1 * start)
+                state, xi = _uniform(state)
+                if xi >= survive:
+                    return state
+                w0, w1, w2 = w0 / survive, w1 / survive, w2 / survive
+            state, u = _uniform(state)
+            state, v = _uniform(state)
+            dx, dy, dz = _turn(0.0, 0.0, 1.0, math.sqrt(u), 2.0 * math.pi * v)
+        else:
+            state, u = _uniform(state)
+            state, v = _uniform(state)
+            dx, dy, dz = _turn(dx, dy, dz, hg_cos(g, u), 2.0 * math.pi * v)
+        scattered = True
+    return state
+
+
+@njit(cache=True)
+def _box_areas(grid: LightGrid) -> tuple[float, float, float]:
+    """The areas of the box's faces across x, y and z."""
+    nx, ny, nz = grid.sigma.shape
+    c2 = grid.cell * grid.cell
+    return ny * nz * c2, nx * nz * c2, nx * ny * c2
+
+
+@njit(parallel=True, cache=True)
+def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, batches: int, seed: int,
+              tally: np.ndarray, ground: np.ndarray, flux: np.ndarray) -> None:
+    """Trace batches * BATCH photons of the sun (propagating along ``direction``, irradiance across the beam),
+    entering through the box's faces in proportion to their projected areas; tally[thread], ground[thread] and
+    flux[thread] as _trace's."""
+    dx, dy, dz = direction[0], direction[1], direction[2]
+    ax, ay, az = _box_areas(grid)
+    px, py, pz = ax * abs(dx), ay * abs(dy), az * abs(dz)
+    total = px + py + pz
+    scale = total / (batches * BATCH)
+    w = (irradiance[0] * scale, irradiance[1] * scale, irradiance[2] * scale)
+    state, r0 = _uniform(np.uint64(seed))
+    state, r1 = _uniform(state)
+    state, r2 = _uniform(state)
+    for b in prange(batches):
+        t = numba.get_thread_id()
+        state = np.uint64(seed * 1_000_003 + b)
+        for n in range(b * BATCH, (b + 1) * BATCH):
+            # Photon n's entry: the face by the first coordinate of R3, the point on it by the other two.
+            a = (r0 + n * R3[0]) % 1.0 * total
+            face = 0 if a < px else (1 if a < px + py else 2)
+            x, y, z = _entry(grid, dx, dy, dz, face, (r1 + n * R3[1]) % 1.0, (r2 + n * R3[2]) % 1.0)
+            state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[t], ground[t], flux[t])
+
+
+@njit(parallel=True, cache=True)
+def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, tally: np.ndarray,
+              ground: np.ndarray, flux: np.ndarray) -> None:
+    """Trace batches * BATCH photons of a uniform sky of ``radiance`` (over the upper hemisphere), entering through
+    the top and the four sides; each face's photons are cosine-distributed about its inward normal."""
+    ax, ay, az = _box_areas(grid)
+    # Power through the top: pi L A_z; through each side (downward directions only): pi / 2 L A.
+    top, sides_x, sides_y = az, ax, ay
+    total = top + sides_x + sides_y
+    scale = math.pi * total / (batches * BATCH)
+    w = (radiance[0] * scale, radiance[1] * scale, radiance[2] * scale)
+    for b in prange(batches):
+        t = numba.get_thread_id()
+        state = np.uint64(seed * 1_000_003 + b + 7_777_777)
+        for _ in range(BATCH):
+            state, u = _uniform(state)
+            state, side = _uniform(state)
+            sign = 1.0 if side < 0.5 else -1.0
+            state, a = _uniform(state)
+            state, c = _uniform(state)
+            if u * total < top:
+                face, nxv, nyv, nzv = 2, 0.0, 0.0, -1.0
+            elif u * total < top + sides_x:
+                face, nxv, nyv, nzv = 0, sign, 0.0, 0.0
+            else:
+                face, nxv, nyv, nzv = 1, 0.0, sign, 0.0
+            dx, dy, dz = _turn(nxv, nyv, nzv, math.sqrt(a), 2.0 * math.pi * c)
+            if dz > 0.0:        # a side's upward half: its mirror image, downward, has the same density
+                dz = -dz
+            state, u = _uniform(state)
+            state, v = _uniform(state)
+            x, y, z = _entry(grid, dx, dy, dz, face, u, v)
+            state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[t], ground[t], flux[t])
+
+
+def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
+          l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
+          preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1) -> Field:
+    """The scattered light of one frame over the clouds' box, down to the ground at ``ground_z``, seen from
+    ``camera``: the sun (towards ``sun_direction``, irradiance ``l_sun_cl`` at the clouds) and a uniform sky of
+    ``sky_radiance`` (RGB); the photons scatter by Henyey-Greenstein of mean cosine g, the camera sees them through
+    ``phase``."""
+    cell = float(preset["light_cell_voxels"]) * min_voxel
+    lo = np.array(clouds.box_min, float) - cell
+    hi = np.array(clouds.box_max, float) + cell
+    lo[2] = min(ground_z, float(clouds.box_min[2]))
+    dims = np.ceil((hi - lo) / cell).astype(np.int64)
+    scale = (np.prod(dims, dtype=float) / (float(preset["light_max_mcells"]) * 1e6)) ** (1.0 / 3.0)
+    if scale > 1.0:                     # keep the grid within memory: coarser cells
+        cell *= scale
+        dims = np.ceil((hi - lo) / cell).astype(np.int64)
+    nx, ny, nz = (int(n) for n in dims)
+    sigma = np.zeros((nx, ny, nz))
+    coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
+    grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
+                     np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values)
+    threads = numba.get_num_threads()
+    tally = np.zeros((threads, nx, ny, nz, 3), np.float32)
+    ground = np.zeros((threads, nx, ny, 3), np.float32)
+    flux = np.zeros((threads, 2))
+    # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least
+    # each (the sky lights the ground under the clouds).
+    ax, ay, az = ny * nz * cell ** 2, nx * nz * cell ** 2, nx * ny * cell ** 2
+    propagation = -np.asarray(sun_direction, float)
+    sun_power = float(np.mean(l_sun_cl)) * (ax * abs(propagation[0]) + ay * abs(propagation[1])
+                                             + az * abs(propagation[2])) if propagation[2] < 0.0 else 0.0
+    sky_power = float(np.mean(sky_radiance)) * math.pi * (ax + ay + az)
+    if sun_power + sky_power <= 0.0:
+        return Field(tally[0], ground[0], lo, cell, {})
+    batches = max(2, int(math.ceil(float(preset["light_photons_m"]) * 1e6 / BATCH)))
+    sky_share = 0.0 if sky_power == 0.0 else (1.0 if sun_power == 0.0 else
+                                              min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
+    sky_batches = int(round(batches * sky_share))
+    if batches - sky_batches:
+        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, ground, flux)
+    if sky_batches:
+        trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, ground, flux)
+    entered = (l_sun_cl[0] * sun_power / max(float(np.mean(l_sun_cl)), 1e-300) if batches - sky_batches else 0.0) \
+        + (sky_radiance[0] * math.pi * (ax + ay + az) if sky_batches else 0.0)
+    power = {"entered": float(entered), "left": float(flux[:, 0].sum()), "absorbed": float(flux[:, 1].sum())}
+    # Cells two or more from a cloud are flown through, never tallied: the filter averages tallied cells only.
+    tallied = (grid.empty <= 1).astype(np.float32)
+    weight = smooth(smooth(tallied, 3), 3)[..., None]
+    values = smooth(smooth(tally.sum(axis=0), 3), 3) / np.maximum(weight, 1e-6) * (weight > 0) / np.float32(cell ** 3)
+    return Field(values, smooth(smooth(ground.sum(axis=0), 2), 2) / np.float32(cell ** 2), lo, cell, power)
+
+
+def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:
+    """Per cell, the Chebyshev distance in cells to the nearest cell with sigma > 0 (0 in one; at most limit)."""
+    reach = sigma > 0.0
+    distance = np.full(sigma.shape, limit, np.int16)
+    distance[reach] = 0
+    for d in range(1, limit):
+        grown = reach.copy()
+        for axis in range(3):       # the 3 x 3 x 3 cube is three 1-D dilations
+            g = np.moveaxis(grown, axis, 0)
+            g[1:] |= g[:-1].copy()
+            g[:-1] |= g[1:].copy()
+        distance[grown & ~reach] = d
+        if grown.all():
+            break
+        reach = grown
+    return distance
+
+
+def smooth(field: np.ndarray, axes: int) -> np.ndarray:
+    """The binomial kernel (1, 2, 1) / 4 along each of the first ``axes`` axes, edges repeated.  Applied twice to
+    the photons' tallies it takes a cell's noise to about a seventh in 3-D, at the cost of a cell's blur."""
+    for axis in range(axes):
+        padded = np.concatenate([field.take([0], axis), field, field.take([-1], axis)], axis=axis)
+        n = field.shape[axis]
+        field = (0.25 * padded.take(range(0, n), axis) + 0.5 * padded.take(range(1, n + 1), axis)
+                 + 0.25 * padded.take(range(2, n + 2), axis))
+    return np.ascontiguousarray(field, np.float32)
