@@ -3,6 +3,8 @@ the same baked VDB, sun only (black world, no air, no ground), Henyey-Greenstein
 
     .venv/bin/python benchmarks/cycles_clouds.py [--quick]
 
+(128 x 72 pixels; --quick: 64 samples, 0, 16 and 64 volume bounces; else 512 samples, 0, 16, 64 and 256.)
+
 Scenes: a cumulus mediocris field in a 4 km box (40 m voxels), lit from the side, the front (sun behind the
 camera) and the back (sun behind the clouds).  Cycles renders are cached as .npy beside a JSON of their settings in
 benchmarks/results/cycles/ and reused while the scene and settings match.  Errors are over cloud pixels (the
@@ -40,7 +42,7 @@ from addon.core.render import volumes as V  # noqa: E402
 RESULTS = ROOT / "benchmarks" / "results"
 CACHE = RESULTS / "cycles"
 G = 0.85
-WIDTH, HEIGHT = 192, 108
+WIDTH, HEIGHT = 128, 72
 LIGHTS = {"side": 90.0, "front": 180.0, "back": 0.0}     # sun azimuth from the camera's view direction (north)
 CYCLES_VERSION = 1
 
@@ -111,7 +113,7 @@ def cycles(vdb_path: Path, light: str, bounces: int, samples: int, seed: int) ->
     scene.collection.objects.link(cam)
     scene.camera = cam
     world = bpy.data.worlds.new("black")
-    world.use_nodes = True
+    world.use_nodes = True          # deprecated in 5.0 (nodes are always on), still needed by older 4.x
     world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.0
     scene.world = world
     scene.render.engine = "CYCLES"
@@ -168,8 +170,8 @@ def main(quick: bool = False) -> None:
         path = vdb.write(result, work / "cumulus.vdb")
         volume = V.from_bake(result)
         rows = []
-        convergence = [16, 64] if quick else [16, 64, 256]
-        samples = 64 if quick else 256
+        convergence = [0, 16, 64] if quick else [0, 16, 64, 256]
+        samples = 64 if quick else 512
         for light in LIGHTS:
             refs = {b: cycles(path, light, b, samples, 1) for b in convergence}
             reference, ref_seconds = refs[convergence[-1]]
@@ -180,7 +182,9 @@ def main(quick: bool = False) -> None:
                    "cycles_seed_noise": compare(other_seed, reference, mask)["rmse"],
                    "cycles_mean_by_bounces": {str(b): float(refs[b][0].mean(axis=2)[mask].mean())
                                               for b in convergence},
-                   "paper_default": {**compare(paper.rgb, reference, mask), "seconds": paper_s}}
+                   "paper_default": {**compare(paper.rgb, reference, mask), "seconds": paper_s},
+                   # Cycles with 0 volume bounces is single scattering: the paper's model.
+                   "paper_default_against_cycles_single": compare(paper.rgb, refs[0][0], mask)}
             pictures = [paper.rgb]
             for quality in ("draft", "default", "high"):
                 out, seconds = engine(volume, light, "multiple", quality)

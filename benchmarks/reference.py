@@ -33,7 +33,7 @@ def main(argv=None):
         w, h = (int(v) for v in size.split("x"))
         out = {}
         for model in (False, True):
-            settings = from_sky.settings(s, mode="full", quality="reference")
+            settings = from_sky.settings(s, mode="full", quality="reference", scattering="paper")
             settings.procedural = model
             t0 = time.perf_counter()
             out[model] = renderer.render(scene, settings, w, h)

@@ -4,8 +4,10 @@
 
 On examples/mixed_sky.toml at 1360x960 (the paper's Table 2 size), renders every preset in full and simplified
 mode, and the `reference` preset of each mode; the error is the relative RMSE of linear radiance against the
-reference of the same mode.  Writes benchmarks/results/render.json, render.png (time against error) and
-phase.png, and prints the tables.  Paper, Table 2: 55.0 s full, 12.6 s simplified (Intel Core i7 + GTX 770).
+reference of the same mode.  The paper's model (`scattering = "paper"`): this measures the integrator's
+steps and shadows; the multiple-scattering model's error is benchmarks/scattering.py's.  Writes
+benchmarks/results/render.json, render.png (time against error) and phase.png, and prints the tables.
+Paper, Table 2: 55.0 s full, 12.6 s simplified (Intel Core i7 + GTX 770).
 """
 import argparse
 import hashlib
@@ -67,7 +69,7 @@ def main(argv=None):
     baked = bake.bake(s)
     bake_s = time.perf_counter() - t0
     scene = from_sky.scene(s, baked=baked)
-    renderer.render(scene, from_sky.settings(s, quality="draft"), 8, 8)      # compile or load the kernels
+    renderer.render(scene, from_sky.settings(s, quality="draft", scattering="paper"), 8, 8)   # compile or load
     W, H = args.width, args.height
     rows = []
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -77,12 +79,13 @@ def main(argv=None):
     key = hashlib.sha256(args.sky.read_bytes() + bake.MODEL_VERSION.encode()).hexdigest()[:12]
     for mode in ("full", "simplified"):
         cached = cache / f"reference_{key}_{mode}_{W}x{H}.npz"
+        paper = {"mode": mode, "scattering": "paper"}
         if args.reuse_reference and cached.exists():
             data = np.load(cached)
             ref = renderer.RenderOutput(data["rgb"], data["trans"], data["depth"],
                                         {"seconds": float(data["seconds"]), "precompute_seconds": float(data["pre"])})
         else:
-            ref = renderer.render(scene, from_sky.settings(s, mode=mode, quality="reference"), W, H)
+            ref = renderer.render(scene, from_sky.settings(s, quality="reference", **paper), W, H)
             np.savez(cached, rgb=ref.rgb, trans=ref.transmittance, depth=ref.depth, seconds=ref.stats["seconds"],
                      pre=ref.stats["precompute_seconds"])
         image.write(ref, RESULTS / f"render_{mode}_reference.png")
@@ -90,7 +93,7 @@ def main(argv=None):
                      "precompute_s": ref.stats["precompute_seconds"]})
         print(f"{mode} reference: {ref.stats['seconds']:.1f} s", flush=True)
         for q in PRESETS:
-            out = renderer.render(scene, from_sky.settings(s, mode=mode, quality=q), W, H)
+            out = renderer.render(scene, from_sky.settings(s, quality=q, **paper), W, H)
             rows.append({"mode": mode, "quality": q, "seconds": out.stats["seconds"],
                          "rel_rmse": rel_rmse(out.rgb, ref.rgb), "precompute_s": out.stats["precompute_seconds"]})
             if q == "default":

@@ -62,7 +62,8 @@ def engine(tau: float, elevation: float, below: bool, scattering: str, quality: 
     out = R.render(R.RenderScene(camera, R.Sun(elevation, 30.0, irradiance=1.0), [slab(tau)]), settings, size, size)
     seconds = time.perf_counter() - t
     values = out.rgb[..., 0]
-    return float(values.mean()), float(values.std() / values.mean()), seconds
+    mean = float(values.mean())
+    return mean, float(values.std() / mean) if mean > 0.0 else 0.0, seconds
 
 
 def key(tau: float, elevation: float, below: bool) -> str:

@@ -3,7 +3,8 @@
     .venv/bin/python examples/contact_sheet.py out/contact [--engine own|cycles] [--width 320 --height 180]
 
 Writes one PNG per sky and contact_sheet.png (labelled tiles) in the output folder.  ``--engine own`` (the
-default) uses the add-on's single-scattering renderer; ``cycles`` bakes and renders through Blender with Cycles.
+default) uses the add-on's own renderer (multiple scattering, the default); ``cycles`` bakes and renders through
+Blender with Cycles.
 """
 import argparse
 import sys
