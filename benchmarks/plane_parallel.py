@@ -6,7 +6,8 @@ Photons of a sun of unit irradiance across its beam enter the top at elevation e
 p(w_in . w_view) exp(-tau_out / mu_view) / mu_view of its power, tau_out the optical depth to the face the viewer
 sees (the top for reflected light, the bottom for transmitted light).  The direct beam is not counted: these are
 the scattered radiances, single scattering included.  Cross-checks in tests/test_scattering.py: single scattering
-alone against its analytic form, and the two-stream reflectance of a thick slab.
+alone against its analytic form, and the two-stream reflectance of a thick slab.  It deliberately shares no code
+with the engine (its phase sampling and rotation are its own): a fault in the light solve's would show here.
 """
 from __future__ import annotations
 

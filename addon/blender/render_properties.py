@@ -27,7 +27,8 @@ class MULTIGENRE_PG_render(bpy.types.PropertyGroup):
     droplet_diameter: FloatProperty(name="Droplet Diameter (um)", min=5.0, max=50.0, default=20.0)
     g: FloatProperty(name="Anisotropy", min=-0.99, max=0.99, default=0.85)
     atmosphere: BoolProperty(name="Atmosphere", default=True)
-    ambient: BoolProperty(name="Ambient", description="The sky's ambient light on clouds (mu * A)", default=True)
+    ambient: BoolProperty(name="Ambient", default=True,
+                          description="The sky's light on the clouds: mu * A (Paper), the sky's photons (Multiple)")
     ground: BoolProperty(name="Ground", default=True)
     sun_disk: BoolProperty(name="Sun Disk", default=True)
     ground_albedo: FloatVectorProperty(name="Ground Albedo", subtype="COLOR", size=3, min=0.0, max=1.0,
