@@ -11,6 +11,7 @@ import pytest
 from addon.core.render import light_solve as LS
 from addon.core.render import phase as ph
 from addon.core.render import records
+from addon.core.render import renderer as R
 from addon.core.render import volumes as V
 from benchmarks import scattering as bench
 from benchmarks.plane_parallel import slab_radiance
@@ -110,3 +111,17 @@ def test_paper_and_multiple_are_both_selectable_from_a_sky_file():
     assert from_sky.settings(loads(text.replace("[render]", '[render]\nscattering = "paper"'))).scattering == "paper"
     with pytest.raises(sky_mod.SkyFileError, match="scattering"):
         loads(text.replace("[render]", '[render]\nscattering = "double"'))
+
+
+def test_a_scene_reuses_its_light_solve_until_an_input_changes():
+    scene = R.RenderScene(R.Camera.look_at((0.0, -6000.0, 2500.0), (0.0, 0.0, 2500.0)), R.Sun(40.0, 30.0),
+                          [small_slab(4.0)])
+    settings = R.RenderSettings(quality="draft", preset_overrides={"pixel_step": 1})
+    first = R.render(scene, settings, 12, 8)
+    (key, field), = scene.light_cache.items()
+    again = R.render(scene, settings, 12, 8)
+    assert scene.light_cache[key] is field                  # the same solve, not a new one
+    np.testing.assert_array_equal(first.rgb, again.rgb)
+    scene.camera = R.Camera.look_at((0.0, -5000.0, 2500.0), (0.0, 0.0, 2500.0))
+    R.render(scene, settings, 12, 8)
+    assert key not in scene.light_cache and len(scene.light_cache) == 1

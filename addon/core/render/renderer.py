@@ -119,6 +119,9 @@ class RenderScene:
     volumes: list = field(default_factory=list)
     terrain: Terrain = None         # a height field (extent_x and extent_y set), or None
     procedural: object = None       # the clouds' model (core.model.Model), for renders with settings.procedural
+    # The last light solve, reused by the next render of this scene while its inputs are the same (the viewport's
+    # refinement passes, a second render of one frame).
+    light_cache: dict = field(default_factory=dict, repr=False)
 
 
 @dataclass
@@ -290,9 +293,19 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     p = settings.phase
     phase = records.Phase(p.kind, p.params, p.cos_table, p.values)
     albedo = ground.albedo if settings.ground else np.zeros(3)
-    field = light_solve.solve(packed.clouds, model, packed.min_voxel, scene.camera.world_position(),
-                              lighting.sun_direction, lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
-                              ph.mean_cosine(p, 20001), preset, ground.h_min if ground.terrain else 0.0)
+    ground_z = ground.h_min if ground.terrain else 0.0
+    camera = scene.camera.world_position()
+    key = (tuple(map(id, scene.volumes)), model is None, tuple(camera), ground_z,
+           *(tuple(np.asarray(a, float)) for a in (lighting.sun_direction, lighting.l_sun_cl, sky_irradiance, albedo)),
+           p.kind, tuple(p.params), p.values.tobytes(),
+           tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m")))
+    field = scene.light_cache.get(key)
+    if field is None:
+        scene.light_cache.clear()
+        field = light_solve.solve(packed.clouds, model, packed.min_voxel, camera, lighting.sun_direction,
+                                  lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
+                                  ph.mean_cosine(p, 20001), preset, ground_z)
+        scene.light_cache[key] = field
     return lighting._replace(scattered=field.values, scattered_ground=field.ground, scattered_origin=field.origin,
                              scattered_cell=field.cell)
 
