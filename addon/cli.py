@@ -23,14 +23,21 @@ class _Progress:
 
 
 def _frames(args, sky):
-    """The frames asked for: --frames, else the sky's current frame."""
+    """The frames asked for: --frames (within the sky's [animation]), else the sky's current frame."""
     if args.frames is None:
         return [sky.current_frame]
-    return list(sequence.parse_frames(args.frames))
+    frames = sequence.parse_frames(args.frames)
+    a = sky.animation
+    if frames[0] < a.frame_start or frames[-1] > a.frame_end:
+        raise ValueError(f"--frames {args.frames}: outside the sky's [animation] frames {a.frame_start}-"
+                         f"{a.frame_end}; widen frame_start and frame_end there to bake or render them")
+    return list(frames)
 
 
 def _bake(args):
     sky = sky_mod.load(args.sky)
+    if not sky.genres:
+        raise ValueError(f"{args.sky}: nothing to bake: the sky has no [genres.NAME] table")
     if args.memory_budget is not None:
         sky.memory_budget_gb = args.memory_budget
     frames = _frames(args, sky)

@@ -31,6 +31,7 @@ def _last_line(text):
     ("[domain]\nvoxel_size = 0.1\n", "domain.voxel_size"),
     ("[genres.cumulus]\ncoverage = 2\n", "genres.cumulus.coverage"),
     ("seed = \n", "not valid TOML"),
+    ("", "nothing to bake"),                      # an empty sky file no longer writes an empty VDB
 ])
 def test_bad_sky_files_exit_nonzero_with_one_line(tmp_path, content, expect):
     sky = tmp_path / "bad.toml"
@@ -50,6 +51,17 @@ def test_bad_arguments(tmp_path):
     assert proc.returncode == 1 and "memory budget" in _last_line(proc.stderr)
     proc = run("frobnicate")
     assert proc.returncode == 2
+
+
+def test_frames_outside_the_animation_are_refused(tmp_path):
+    sky = tmp_path / "sky.toml"
+    sky.write_text('[animation]\nframe_start = 1\nframe_end = 3\n[domain]\nx = [-800.0, 800.0]\n'
+                   'y = [-800.0, 800.0]\nz = [0.0, 2000.0]\nvoxel_size = 100.0\n[genres.stratus]\ncoverage = 1.0\n')
+    for command, out in (("bake", "sky_####.vdb"), ("render", "sky_####.png")):
+        proc = run(command, sky, "--frames", "2-40", "-o", tmp_path / out)
+        assert proc.returncode == 1
+        assert "outside the sky's [animation] frames 1-3" in _last_line(proc.stderr)
+    assert not list(tmp_path.glob("sky_*"))
 
 
 def test_help_documents_every_subcommand():
