@@ -64,6 +64,25 @@ def trilinear(field: np.ndarray, u: float, v: float, w: float) -> float:
 
 
 @njit(cache=True)
+def trilinear_rgb(field: np.ndarray, u: float, v: float, w: float) -> tuple[float, float, float]:
+    """field[u, v, w, :] of an (n, m, l, 3) array, trilinear: three channels that share their cell."""
+    i0, i1, ti = clamped_cell(u, field.shape[0])
+    j0, j1, tj = clamped_cell(v, field.shape[1])
+    k0, k1, tk = clamped_cell(w, field.shape[2])
+    r, g, b = 0.0, 0.0, 0.0
+    for corner in range(8):
+        i, wi = (i1, ti) if corner & 1 else (i0, 1.0 - ti)
+        j, wj = (j1, tj) if corner & 2 else (j0, 1.0 - tj)
+        k, wk = (k1, tk) if corner & 4 else (k0, 1.0 - tk)
+        weight = wi * wj * wk
+        value = field[i, j, k]
+        r += weight * value[0]
+        g += weight * value[1]
+        b += weight * value[2]
+    return r, g, b
+
+
+@njit(cache=True)
 def bilinear_columns(field: np.ndarray, grid: VoxelGrid, x: float, y: float) -> float:
     """A per-column field (nx, ny) of a VoxelGrid at world (x, y), between column centres; -1 outside the grid."""
     if x < grid.x0 or y < grid.y0 or x > grid.x0 + grid.nx * grid.voxel or y > grid.y0 + grid.ny * grid.voxel:

@@ -234,41 +234,21 @@ def j_atm_source(c: int, ray: Ray, air: Air, t_cl_sun: float, lighting: Lighting
 
 
 @njit(inline="always", cache=True)
-def j_cl_source(c: int, ray: Ray, sigma_cl: float, mu: float, t_cl_sun: float, lighting: Lighting) -> float:
+def j_cl_source(c: int, ray: Ray, sigma_cl: float, diffuse: tuple[float, float, float], t_cl_sun: float,
+                lighting: Lighting) -> float:
     """The integrand of equation 5 (J_cl) at p, channel c, without T(o, p):
-    sigma_s_cl(p) (P_cl(theta) T_cl(p, sun) L_sun_cl + mu(p) A)."""
-    return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + mu * lighting.ambient[c])
+    sigma_s_cl(p) (P_cl(theta) T_cl(p, sun) L_sun_cl + D(p)), the diffuse light D being the paper's mu(p) A or, in
+    the multiple-scattering model, the light solve's J(p) (``scattered_in``)."""
+    return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + diffuse[c])
 
 
 @njit(cache=True)
 def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
     """The light solve's scattered light towards the camera at p, per unit sigma (RGB), trilinear between the
     coarse cells' centres (light_solve.py)."""
-    field = lighting.scattered
     o, cell = lighting.scattered_origin, lighting.scattered_cell
-    i0, i1, fi = interpolate.clamped_cell((x - o[0]) / cell - 0.5, field.shape[0])
-    j0, j1, fj = interpolate.clamped_cell((y - o[1]) / cell - 0.5, field.shape[1])
-    k0, k1, fk = interpolate.clamped_cell((z - o[2]) / cell - 0.5, field.shape[2])
-    r, g, b = 0.0, 0.0, 0.0
-    for corner in range(8):
-        i, wi = (i1, fi) if corner & 1 else (i0, 1.0 - fi)
-        j, wj = (j1, fj) if corner & 2 else (j0, 1.0 - fj)
-        k, wk = (k1, fk) if corner & 4 else (k0, 1.0 - fk)
-        weight = wi * wj * wk
-        if weight > 0.0:
-            v = field[i, j, k]
-            r += weight * v[0]
-            g += weight * v[1]
-            b += weight * v[2]
-    return r, g, b
-
-
-@njit(inline="always", cache=True)
-def j_ms_source(c: int, ray: Ray, sigma_cl: float, t_cl_sun: float, scattered: tuple[float, float, float],
-                lighting: Lighting) -> float:
-    """The multiple-scattering integrand at p, channel c, without T(o, p): the sun's single scattering and the
-    light solve's scattered light, sigma_s_cl(p) (P_cl(theta) T_cl(p, sun) L_sun_cl + J(p))."""
-    return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + scattered[c])
+    return interpolate.trilinear_rgb(lighting.scattered, (x - o[0]) / cell - 0.5, (y - o[1]) / cell - 0.5,
+                                     (z - o[2]) / cell - 0.5)
 
 
 @njit(cache=True)
@@ -295,10 +275,13 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     if settings.atmosphere and (not in_clouds or abs(tm - air.at) > AIR_REUSE_M):
         air = _air(x, y, z, tm, lighting)
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
-    mu_a = mu if settings.ambient else 0.0
-    scattered = (0.0, 0.0, 0.0)
-    if settings.multiple and sigma_cl > 0.0:
-        scattered = scattered_in(lighting, x, y, z)
+    diffuse = (0.0, 0.0, 0.0)
+    if sigma_cl > 0.0:
+        if settings.multiple:
+            diffuse = scattered_in(lighting, x, y, z)
+        elif settings.ambient:
+            a = lighting.ambient
+            diffuse = (mu * a[0], mu * a[1], mu * a[2])
     j_atm, j_cl, transmittance = path.j_atm, path.j_cl, path.transmittance
     for c in range(3):
         s_atm = 0.0
@@ -306,10 +289,7 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
         if settings.atmosphere:
             s_atm = j_atm_source(c, ray, air, t_cl_sun_air, lighting)
             sigma_t = air.extinction[c] + sigma_cl
-        if settings.multiple:
-            s_cl = j_ms_source(c, ray, sigma_cl, t_cl_sun, scattered, lighting)
-        else:
-            s_cl = j_cl_source(c, ray, sigma_cl, mu_a, t_cl_sun, lighting)
+        s_cl = j_cl_source(c, ray, sigma_cl, diffuse, t_cl_sun, lighting)
         tau = sigma_t * dt
         if tau > 1e-12:
             step_t = math.exp(-tau)

@@ -66,7 +66,7 @@ class Field(NamedTuple):
     ground: np.ndarray          # (nx, ny, 3) float32
     origin: np.ndarray
     cell: float
-    power: dict = {}
+    power: dict
 
 
 def empty_field() -> Field:
@@ -388,14 +388,15 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     ground = np.zeros((threads, nx, ny, 3), np.float32)
     flux = np.zeros((threads, 2))
     # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least
-    # each (the sky lights the ground under the clouds).
-    ax, ay, az = ny * nz * cell ** 2, nx * nz * cell ** 2, nx * ny * cell ** 2
+    # each (the sky lights the ground under the clouds): the sun's crosses the box's projected area, the sky's
+    # pi L times its faces' area (trace_sun, trace_sky).
+    areas = np.array(_box_areas(grid))
     propagation = -np.asarray(sun_direction, float)
-    sun_power = float(np.mean(l_sun_cl)) * (ax * abs(propagation[0]) + ay * abs(propagation[1])
-                                             + az * abs(propagation[2])) if propagation[2] < 0.0 else 0.0
-    sky_power = float(np.mean(sky_radiance)) * math.pi * (ax + ay + az)
+    sun_area = float(areas @ np.abs(propagation)) if propagation[2] < 0.0 else 0.0
+    sky_area = math.pi * float(areas.sum())
+    sun_power, sky_power = float(np.mean(l_sun_cl)) * sun_area, float(np.mean(sky_radiance)) * sky_area
     if sun_power + sky_power <= 0.0:
-        return Field(tally[0], ground[0], lo, cell, {})
+        return Field(tally[0], ground[0], lo, cell, {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
     batches = max(2, int(math.ceil(float(preset["light_photons_m"]) * 1e6 / BATCH)))
     sky_share = 0.0 if sky_power == 0.0 else (1.0 if sun_power == 0.0 else
                                               min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
@@ -404,14 +405,13 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
         trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, ground, flux)
     if sky_batches:
         trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, ground, flux)
-    entered = (l_sun_cl[0] * sun_power / max(float(np.mean(l_sun_cl)), 1e-300) if batches - sky_batches else 0.0) \
-        + (sky_radiance[0] * math.pi * (ax + ay + az) if sky_batches else 0.0)
+    entered = ((l_sun_cl[0] * sun_area if batches - sky_batches else 0.0)
+               + (sky_radiance[0] * sky_area if sky_batches else 0.0))
     power = {"entered": float(entered), "left": float(flux[:, 0].sum()), "absorbed": float(flux[:, 1].sum())}
     # Cells two or more from a cloud are flown through, never tallied: the filter averages tallied cells only.
-    tallied = (grid.empty <= 1).astype(np.float32)
-    weight = smooth(smooth(tallied, 3), 3)[..., None]
-    values = smooth(smooth(tally.sum(axis=0), 3), 3) / np.maximum(weight, 1e-6) * (weight > 0) / np.float32(cell ** 3)
-    return Field(values, smooth(smooth(ground.sum(axis=0), 2), 2) / np.float32(cell ** 2), lo, cell, power)
+    weight = smooth((grid.empty <= 1).astype(np.float32), 3)[..., None]
+    values = smooth(tally.sum(axis=0), 3) / np.maximum(weight, 1e-6) * (weight > 0) / np.float32(cell ** 3)
+    return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), lo, cell, power)
 
 
 def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:
@@ -432,10 +432,10 @@ def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:
     return distance
 
 
-def smooth(field: np.ndarray, axes: int) -> np.ndarray:
-    """The binomial kernel (1, 2, 1) / 4 along each of the first ``axes`` axes, edges repeated.  Applied twice to
-    the photons' tallies it takes a cell's noise to about a seventh in 3-D, at the cost of a cell's blur."""
-    for axis in range(axes):
+def smooth(field: np.ndarray, axes: int, passes: int = 2) -> np.ndarray:
+    """The binomial kernel (1, 2, 1) / 4, ``passes`` times along each of the first ``axes`` axes, edges repeated.
+    Two passes take a cell's noise to about a seventh in 3-D, at the cost of a cell's blur."""
+    for axis in [a for _ in range(passes) for a in range(axes)]:
         padded = np.concatenate([field.take([0], axis), field, field.take([-1], axis)], axis=axis)
         n = field.shape[axis]
         field = (0.25 * padded.take(range(0, n), axis) + 0.5 * padded.take(range(1, n + 1), axis)
