@@ -61,12 +61,15 @@ def _render(args):
     from .core.render import from_sky, image, renderer
     sky = sky_mod.load(args.sky)
     frames = _frames(args, sky)
-    paths = [sequence.frame_path(args.output, f, len(frames)) for f in frames]
+    paths = [atomic.check_writable(sequence.frame_path(args.output, f, len(frames))) for f in frames]
+    from_sky.check_memory(sky)
     settings = from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering)
     settings.procedural = args.procedural
     skies = [(f, sky.at_frame(f)) for f in frames]
     for (frame, sky_f, baked), path in zip(sequence.baked_frames(skies), paths):
         scene = from_sky.scene(sky_f, baked=baked, procedural=args.procedural)
+        for w in (w for v in scene.volumes for w in v.warnings):
+            print(f"warning: {w}", file=sys.stderr)
         progress = _Progress(sys.stderr, f"rendering frame {frame}") if not args.quiet else None
         out = renderer.render(scene, settings, args.width, args.height,
                               progress=(lambda f: progress(f, "")) if progress else None)

@@ -235,3 +235,147 @@ def test_sizes_that_cannot_fit_in_memory_are_refused_up_front(tmp_path):
     scene = R.RenderScene(R.Camera(), R.Sun(), [])
     with pytest.raises(ValueError, match="200000 x 200000 needs about"):
         R.render(scene, R.RenderSettings(), 200000, 200000)
+
+
+def test_sky_files_that_are_not_text_or_not_files_get_one_line_naming_them(tmp_path):
+    latin1 = tmp_path / "latin1.toml"
+    latin1.write_bytes('name = "café"\n'.encode("latin-1"))
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    for path, reason in ((latin1, "not UTF-8 text .*save the sky file as UTF-8"), (folder, "is a folder")):
+        with pytest.raises(sky_mod.SkyFileError, match=reason) as info:
+            sky_mod.load(path)
+        assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("command, suffix", [("bake", ".vdb"), ("render", ".exr")])
+def test_an_output_under_a_file_is_refused_before_any_work(tmp_path, sky_files, command, suffix):
+    blocker = tmp_path / "notes"
+    blocker.write_text("my notes")
+    out = blocker / f"sky{suffix}"
+    proc = run(command, sky_files[0], "-o", out, "-q")
+    assert proc.returncode == 1
+    assert proc.stderr.strip() == f"error: cannot write {out}: {blocker} is a file, not a folder"
+    assert blocker.read_text() == "my notes"
+
+
+def test_one_genre_and_species_in_two_tables_is_refused(tmp_path):
+    path = tmp_path / "sky.toml"
+    path.write_text("[genres.cumulus]\ncoverage = 0.5\n[genres.cumulus_mediocris]\ncoverage = 0.5\n")
+    with pytest.raises(sky_mod.SkyFileError, match="genres.cumulus_mediocris and genres.cumulus are both cumulus "
+                                                   "mediocris"):
+        sky_mod.load(path)
+    path.write_text("[genres.cumulus]\ncoverage = 0.5\n[genres.cumulus_congestus]\ncoverage = 0.5\n")
+    assert [(g.genre, g.species) for g in sky_mod.load(path).genres] == [("cumulus", "mediocris"),
+                                                                       ("cumulus", "congestus")]
+
+
+def test_grids_of_other_types_are_refused_and_values_out_of_range_are_clipped_with_a_warning(tmp_path):
+    from addon.core.render import volumes
+    for kind, value in (("BoolGrid", True), ("Int32Grid", 3)):
+        path = _vdb_with(tmp_path / f"{kind}.vdb", [("density", kind, [((0, 0, 0), value)])])
+        with pytest.raises(ValueError, match=f"'density' grid is a {kind}"):
+            volumes.from_vdb(path)
+    path = _vdb_with(tmp_path / "ranges.vdb", [("density", "FloatGrid", [((0, 0, 0), -0.5), ((1, 0, 0), 0.25)]),
+                                               ("mu", "FloatGrid", [((0, 0, 0), 1.5), ((1, 0, 0), 0.5)])])
+    v = volumes.from_vdb(path)
+    assert v.sigma[:, 0, 0].tolist() == [0.0, 0.25] and v.mu[:, 0, 0].tolist() == [1.0, 0.5]
+    assert len(v.warnings) == 2
+    assert "1 voxels of the 'density' grid are outside 0 or above (from -0.5" in v.warnings[0]
+    assert "1 voxels of the 'mu' grid are outside [0, 1]" in v.warnings[1]
+    clean = volumes.from_vdb(_vdb_with(tmp_path / "clean.vdb", [("density", "FloatGrid", [((0, 0, 0), 0.1)])]))
+    assert clean.warnings == []
+
+
+def test_a_volume_of_fine_voxels_does_not_set_the_march_step_of_the_others(tmp_path, small_sky):
+    """Each volume is marched in its own voxels: a 1 m cube of 5 cm voxels inside a 25 m stratus changes only
+    the pixels that see it (before, its voxels set the step everywhere and a 64 x 48 draft took minutes)."""
+    from addon.core import bundled
+    from addon.core.render import volumes
+    ov = bundled.openvdb()
+    grid = ov.FloatGrid()
+    grid.name = "density"
+    grid.copyFromArray(np.full((20, 20, 20), 0.02, np.float32))
+    grid.transform = ov.createLinearTransform(voxelSize=0.05)
+    grid.transform.postTranslate((0.0, 0.0, 1000.0))
+    ov.write(str(tmp_path / "fine.vdb"), grids=[grid])
+    fine = volumes.from_vdb(tmp_path / "fine.vdb")
+    stratus = volumes.from_bake(bake.bake(small_sky))
+    exact = {"cloud_shadows": "exact", "air_shadows": "exact", "ground_shadows": "exact"}
+    settings = R.RenderSettings(quality="draft", scattering="paper", preset_overrides=exact)
+    camera = R.Camera(position=(0.0, -3000.0, 1000.0), target=(0.0, 0.0, 1000.0), focal_mm=50.0)
+    alone = R.render(R.RenderScene(camera, small_sky.sun, [stratus]), settings, 32, 24).rgb
+    both = R.render(R.RenderScene(camera, small_sky.sun, [stratus, fine]), settings, 32, 24).rgb
+    difference = np.abs(both - alone) / np.maximum(alone, 1e-12)
+    assert np.percentile(difference, 95) < 1e-6, np.percentile(difference, 95)     # rounding only
+    assert np.isfinite(both).all()
+
+
+def test_cumulonimbus_cells_piled_on_one_place_are_refused_before_the_bake():
+    def sky_with(cells):
+        return sky_mod.from_dict({"domain": {"x": [-20000.0, 20000.0], "y": [-20000.0, 20000.0],
+                                             "z": [0.0, 12000.0], "voxel_size": 200.0},
+                                  "genres": {"cumulonimbus": {"coverage": 1.0, "cells": cells}}})
+    allowed = [[float(i), 0.0] for i in range(bake.MAX_CELL_OVERLAP)]
+    assert len(bake.plan(sky_with(allowed)).cells.params) == bake.MAX_CELL_OVERLAP
+    with pytest.raises(bake.BakeRefused, match=f"{bake.MAX_CELL_OVERLAP + 1} of them reach the point .* at most "
+                                               f"{bake.MAX_CELL_OVERLAP} may overlap"):
+        bake.plan(sky_with(allowed + [[0.0, 100.0]]))
+    rng = np.random.default_rng(1)
+    many = rng.uniform(-20000.0, 20000.0, (10000, 2)).tolist()
+    with pytest.raises(bake.BakeRefused, match="10000 cumulonimbus cells"):
+        bake.plan(sky_with(many))
+
+
+def test_the_cells_reach_test_never_drops_a_point_of_the_cell():
+    """cumulonimbus._beyond_reach skips the noise where no distortion can reach the cell: checked against the
+    distortion evaluated independently (numpy, Blender's noise) at points all around a cell's box."""
+    from addon.core import cumulonimbus as cb
+    from addon.core import genres as genre_table
+    from addon.core import noise
+    params = genre_table.defaults("cumulonimbus", "capillatus")
+    prm = genre_table.pack(params, "cumulonimbus")
+    off = cb.offsets_for(3, 10, 0)
+    ux, uy = 25.0, 4.0
+    rng = np.random.default_rng(5)
+    p = np.column_stack([rng.uniform(-20000, 24000, 200000), rng.uniform(-18000, 18000, 200000),
+                         rng.uniform(params["base_m"], params["top_m"], 200000)])
+    d, scale = params["distortion_m"], params["distortion_scale_m"]
+    h = (p[:, 2] - params["base_m"]) / (params["top_m"] - params["base_m"])
+    shift = [d * (2.0 * noise.noise_texture_points(p / scale + off[s, 0]) - 1.0) for s in range(3)]
+    q = np.column_stack([p[:, 0] + shift[0], p[:, 1] + shift[1],
+                         np.clip(p[:, 2] + h * shift[2], params["base_m"], params["top_m"])])
+    radius = np.array([cb.profile_radius(z, prm) for z in q[:, 2]])
+    t = np.clip((q[:, 2] - params["waist_m"]) / (params["top_m"] - params["waist_m"]), 0.0, None)
+    drift = params["anvil_drift_s"] * t * t
+    rho = np.hypot(q[:, 0] - ux * drift, q[:, 1] - uy * drift)
+    outer = np.where(q[:, 2] > params["top_m"] - params["anvil_thickness_m"], params["corolla_factor"], 1.0)
+    inside = rho < radius * outer
+    skipped = np.array([cb._beyond_reach(x, y, z, 0.0, 0.0, ux, uy, prm) for x, y, z in p])
+    assert inside.sum() > 10000 and skipped.sum() > 50000
+    assert not (inside & skipped).any()
+
+
+def test_work_beyond_the_memory_budget_is_refused_before_it_is_allocated(tmp_path):
+    """5 km at 0.5 m once ran 72 s and then failed allocating 20 GiB; a sky whose bake fits but whose dense
+    render grids do not was refused only after its bake."""
+    import tracemalloc
+
+    from addon.core.render import from_sky
+    fine = sky_mod.from_dict({"domain": {"x": [-1000.0, 1000.0], "y": [-1000.0, 1000.0], "z": [0.0, 3000.0],
+                                         "voxel_size": 0.5}, "genres": {"cumulus": {"coverage": 1.0}}})
+    tracemalloc.start()
+    with pytest.raises(bake.BakeRefused, match=r"the bake needs about 1\d\d\d\.\d\d GiB"):
+        bake.plan(fine)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 0.5 * 2 ** 30, peak / 2 ** 30              # the brick masks alone would be 1 GiB
+    fine.memory_budget_gb = 1e6                                 # no budget reaches past the machine
+    with pytest.raises(bake.BakeRefused, match=r"more than this machine's memory \(\d+\.\d GiB\)"):
+        bake.plan(fine)
+    wide = sky_mod.from_dict({"domain": {"x": [-6000.0, 6000.0], "y": [-6000.0, 6000.0], "z": [0.0, 3500.0],
+                                         "voxel_size": 10.0}, "genres": {"cumulus": {"coverage": 0.3}}})
+    with pytest.raises(ValueError, match=r"1200 x 1200 x 350, which the renderer holds dense: about 15.0 GiB"):
+        from_sky.scene(wide)
+    wide.memory_budget_gb = 16.0
+    from_sky.check_memory(wide)

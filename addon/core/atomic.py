@@ -66,12 +66,25 @@ def _reason(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
-def replace(path: Path | str, write: Callable[[Path], object], check: Callable[[Path], None]) -> Path:
-    """Write ``path`` through ``write(temporary)``, verify it with ``check(temporary)`` (which raises if the file
-    is not whole), then rename it over ``path``.  Raises OutputError naming ``path`` on any failure."""
+def check_writable(path: Path | str) -> Path:
+    """Refuse, before any work, an output that is a folder, lies under a file, or whose folder is not writable."""
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"cannot write {path}: it is a folder")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputError(f"cannot write {path}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
+    return path
+
+
+def replace(path: Path | str, write: Callable[[Path], object], check: Callable[[Path], None]) -> Path:
+    """Write ``path`` through ``write(temporary)``, verify it with ``check(temporary)`` (which raises if the file
+    is not whole), then rename it over ``path``.  Raises OutputError naming ``path`` on any failure."""
+    path = check_writable(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

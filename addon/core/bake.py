@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import coverage as coverage_mod
-from . import cumulonimbus, layer, model, terrain
+from . import cumulonimbus, layer, memory, model, terrain
 from . import genres as genre_table
 from .grid import BRICK, of_domain
 
@@ -49,7 +49,10 @@ class BakeCancelled(Exception):
 
 
 class BakeRefused(Exception):
-    """The bake would exceed the memory budget; the message says how to make it fit."""
+    """The bake would exceed the memory budget or a bound on its work; the message says how to make it fit."""
+
+
+MAX_CELL_OVERLAP = 32       # cumulonimbus cells that may reach one point (nature shows a few; see _check_cell_overlap)
 
 
 @dataclass
@@ -159,7 +162,19 @@ def _upper_bound_bytes(sky: Sky) -> int:
     return nx * ny * n_genres * 12 + bricks * n_genres * 2
 
 
+def _plan_bytes(candidates: int, n_layers: int, columns: int) -> int:
+    """The bake's memory for ``candidates`` bricks: the coverage maps and terrain offsets, the candidates'
+    origins and masks, and their values with the result arrays and the VDB trees."""
+    return (columns * (n_layers * 8 + 8) + candidates * (24 + n_layers)
+            + int(candidates * _BRICK_BYTES * _WRITE_FACTOR))
+
+
 def _check_budget(sky: Sky, needed: int) -> None:
+    machine = memory.physical_bytes()
+    if needed > machine:
+        raise BakeRefused(f"the bake needs about {needed / 2**30:.2f} GiB, more than this machine's memory "
+                          f"({machine / 2**30:.1f} GiB): use coarser voxels (domain.voxel_size, now "
+                          f"{sky.domain.voxel_size:g} m), a smaller domain or less coverage")
     budget = sky.memory_budget_gb * 2 ** 30
     if needed > budget:
         raise BakeRefused(
@@ -190,7 +205,13 @@ def plan(sky: Sky) -> BakePlan:
             covs.append(c)
     layers = [(g, c) for g, c in zip(kept, covs) if g.kind == "layer"]
     storms = [(g, c) for g, c in zip(kept, covs) if g.kind == "cumulonimbus"]
+    cells = _cumulonimbus_cells(sky, storms, zoff, warnings) if storms else None
+    if cells is not None:
+        _check_cell_overlap(cells, dom, shape)
     nbx, nby, nbz = (-(-n // BRICK) for n in shape)
+    # The brick masks (and their temporaries), then the candidates: checked before either is allocated.
+    _check_budget(sky, nbx * nby * nbz * (len(layers) + 4)
+                  + _plan_bytes(_candidate_bound(layers, cells, zoff, dom, shape), len(layers), nx * ny))
     any_brick = np.zeros((nbx, nby, nbz), bool)
     n_params = len(genre_table.parameter_names("layer"))
     params = np.zeros((len(layers), n_params))
@@ -204,15 +225,29 @@ def plan(sky: Sky) -> BakePlan:
         coverage[gi] = c
         masks[..., gi] = _layer_bricks(g, c, zoff, dom, shape)
     any_brick |= masks.any(axis=3)
-    cells = _cumulonimbus_cells(sky, storms, zoff, warnings) if storms else None
     if cells is not None:
         any_brick |= _box_bricks(cells.boxes, dom, shape)
     bx, by, bz = np.nonzero(any_brick)
     origins = np.stack([bx, by, bz], axis=1).astype(np.int64) * BRICK
-    memory = (coverage.nbytes * 2 + zoff.nbytes + masks.nbytes + origins.nbytes
-              + int(len(origins) * _BRICK_BYTES * _WRITE_FACTOR))
+    memory = masks.nbytes + _plan_bytes(len(origins), len(layers), nx * ny)
     return BakePlan(sky, [g for g, _ in layers], params, offsets, coverage, shifts, zoff, origins,
                     masks[bx, by, bz], shape, memory, cells, warnings)
+
+
+def _check_cell_overlap(cells: CumulonimbusCells, dom: Domain, shape: tuple[int, int, int]) -> None:
+    """Refuse cumulonimbus cells piled deeper than MAX_CELL_OVERLAP: every cell is evaluated at every voxel of
+    its reach, so the bake's cost follows the overlap (10,000 cells over 40 km would take hours)."""
+    depth = _box_columns(cells.boxes, dom, shape)
+    deepest = int(depth.max())
+    if deepest <= MAX_CELL_OVERLAP:
+        return
+    i, j = np.unravel_index(int(depth.argmax()), depth.shape)
+    x, y = (dom.x[0] + (i + 0.5) * BRICK * dom.voxel_size, dom.y[0] + (j + 0.5) * BRICK * dom.voxel_size)
+    reach = 0.5 * float(np.max(cells.boxes[:, 1] - cells.boxes[:, 0]))
+    raise BakeRefused(f"{len(cells.params)} cumulonimbus cells: {deepest} of them reach the point ({x:.0f}, "
+                      f"{y:.0f}) m, and at most {MAX_CELL_OVERLAP} may overlap anywhere (the bake evaluates each "
+                      f"cell at every voxel it reaches, up to {reach:.0f} m from its axis); place fewer cells or "
+                      f"spread them further apart")
 
 
 def _footprints(field2d: np.ndarray, shape: tuple[int, int, int], reduce: Callable,
@@ -230,31 +265,69 @@ def _brick_z(dom: Domain, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.n
     return lo, lo + BRICK * dom.voxel_size
 
 
-def _layer_bricks(g: GenreLayer, cov: np.ndarray, zoff: np.ndarray, dom: Domain,
-                  shape: tuple[int, int, int]) -> np.ndarray:
-    """Bricks (nbx, nby, nbz) where a layer genre has coverage over the footprint and its band overlaps."""
+def _layer_columns(g: GenreLayer, cov: np.ndarray, zoff: np.ndarray,
+                   shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Brick columns (nbx, nby) where a layer genre has coverage, and the band's bottom and top there (m)."""
     foot = _footprints(cov, shape, np.max) > 0
     follow = g.params["terrain_follow"]
     low, high = genre_table.band(g.params)
     lo = low + follow * _footprints(zoff, shape, np.min, "edge")
     hi = high + follow * _footprints(zoff, shape, np.max, "edge")
+    return foot, lo, hi
+
+
+def _layer_bricks(g: GenreLayer, cov: np.ndarray, zoff: np.ndarray, dom: Domain,
+                  shape: tuple[int, int, int]) -> np.ndarray:
+    """Bricks (nbx, nby, nbz) where a layer genre has coverage over the footprint and its band overlaps."""
+    foot, lo, hi = _layer_columns(g, cov, zoff, shape)
     z_lo, z_hi = _brick_z(dom, shape)
     overlap = (z_lo[None, None, :] <= hi[..., None]) & (z_hi[None, None, :] >= lo[..., None])
     return overlap & foot[..., None]
 
 
-def _box_bricks(boxes: np.ndarray, dom: Domain, shape: tuple[int, int, int]) -> np.ndarray:
-    """Bricks (nbx, nby, nbz) that overlap any of the world-space boxes (x0, x1, y0, y1, z0, z1)."""
+def _candidate_bound(layers: list[tuple[GenreLayer, np.ndarray]], cells: CumulonimbusCells | None,
+                     zoff: np.ndarray, dom: Domain, shape: tuple[int, int, int]) -> int:
+    """An upper bound of the candidate bricks, from the brick columns alone (nothing of the 3-D size)."""
+    z_lo, z_hi = _brick_z(dom, shape)
+    total = 0
+    for g, cov in layers:
+        foot, lo, hi = _layer_columns(g, cov, zoff, shape)
+        # Bricks k with z_lo[k] <= hi and z_hi[k] >= lo, per column.
+        count = np.searchsorted(z_lo, hi, side="right") - np.searchsorted(z_hi, lo, side="left")
+        total += int(np.clip(count, 0, None)[foot].sum())
+    if cells is not None:
+        total += sum(int(np.prod([r.stop - r.start for r in rng])) for rng in _box_slices(cells.boxes, dom, shape))
+    return min(total, int(np.prod([-(-n // BRICK) for n in shape])))
+
+
+def _box_slices(boxes: np.ndarray, dom: Domain, shape: tuple[int, int, int]) -> list[tuple[slice, slice, slice]]:
+    """The bricks that each world-space box (x0, x1, y0, y1, z0, z1) overlaps, as index slices."""
     nbx, nby, nbz = (-(-n // BRICK) for n in shape)
-    out = np.zeros((nbx, nby, nbz), bool)
     size = BRICK * dom.voxel_size
+    out = []
     for x0, x1, y0, y1, z0, z1 in boxes:
         rng = []
         for lo, hi, origin, n in ((x0, x1, dom.x[0], nbx), (y0, y1, dom.y[0], nby), (z0, z1, dom.z[0], nbz)):
             a = max(0, int(np.floor((lo - origin) / size)))
             b = min(n, int(np.floor((hi - origin) / size)) + 1)
-            rng.append(slice(a, b))
-        out[tuple(rng)] = True
+            rng.append(slice(a, max(a, b)))
+        out.append(tuple(rng))
+    return out
+
+
+def _box_bricks(boxes: np.ndarray, dom: Domain, shape: tuple[int, int, int]) -> np.ndarray:
+    """Bricks (nbx, nby, nbz) that overlap any of the world-space boxes."""
+    out = np.zeros([-(-n // BRICK) for n in shape], bool)
+    for rng in _box_slices(boxes, dom, shape):
+        out[rng] = True
+    return out
+
+
+def _box_columns(boxes: np.ndarray, dom: Domain, shape: tuple[int, int, int]) -> np.ndarray:
+    """How many of the boxes overlap each brick column: (nbx, nby)."""
+    out = np.zeros([-(-n // BRICK) for n in shape[:2]], np.int32)
+    for rng in _box_slices(boxes, dom, shape):
+        out[rng[:2]] += 1
     return out
 
 

@@ -107,12 +107,43 @@ def reach(params: dict[str, float], upper_wind: tuple[float, float]) -> tuple[fl
     return radius, shift
 
 
+@njit(inline="always", cache=True)
+def _axis_shift(z: float, prm: np.ndarray) -> float:
+    """The downwind push of the axis at altitude z, per unit of upper wind (m / (m/s))."""
+    zw = prm[WAIST]
+    if z <= zw:
+        return 0.0
+    t = (z - zw) / max(prm[TOP] - zw, 1e-3)
+    return prm[DRIFT] * t * t
+
+
+@njit(cache=True)
+def _beyond_reach(x: float, y: float, z: float, cx: float, cy: float, ux: float, uy: float, prm: np.ndarray) -> bool:
+    """Whether no distortion can bring p inside the cell or its corolla: the test before the noise, which most
+    points of a cell's culling box fail (the tower is far narrower than its anvil).  Conservative: the
+    distorted point lies within d = distortion_m of p on each axis (1.1 d here), so its radius and axis shift
+    are bounded by their values at the ends of [z - d, z + d] (both are monotone on either side of the waist,
+    where the radius has its minimum)."""
+    d = 1.1 * max(prm[DISTORT], 0.0)          # 10 % above the bound of the distortion noise, for rounding
+    z_lo, z_hi = max(prm[BASE], z - d), min(prm[TOP], z + d)
+    r = max(profile_radius(z_lo, prm), profile_radius(z_hi, prm))
+    if prm[COROLLA_SIGMA] > 0.0 and z_hi > prm[TOP] - prm[ANVIL_T]:
+        r *= max(prm[COROLLA_K], 1.0)
+    s_lo, s_hi = _axis_shift(z_lo, prm), _axis_shift(z_hi, prm)
+    s_mid = 0.5 * (s_lo + s_hi)
+    half_segment = 0.5 * (s_hi - s_lo) * math.sqrt(ux * ux + uy * uy)
+    rx, ry = x - (cx + ux * s_mid), y - (cy + uy * s_mid)
+    return math.sqrt(rx * rx + ry * ry) > r + math.sqrt(2.0) * d + half_segment + 1.0
+
+
 @njit(cache=True)
 def cell_density(x: float, y: float, z: float, cx: float, cy: float, ux: float, uy: float, prm: np.ndarray,
                  off: np.ndarray) -> tuple[float, float]:
     """(sigma / coverage, mu) of one cell at p; z is already terrain-corrected."""
     base, top = prm[BASE], prm[TOP]
     if z < base or z > top:
+        return 0.0, 0.0
+    if _beyond_reach(x, y, z, cx, cy, ux, uy, prm):
         return 0.0, 0.0
     h = (z - base) / (top - base)
     # Domain distortion (vertical part fades to 0 at the base so the base stays flat).

@@ -416,6 +416,13 @@ def load(path: Path) -> Sky:
             data = tomllib.load(f)
     except FileNotFoundError:
         raise SkyFileError(f"sky file not found: {path}") from None
+    except IsADirectoryError:
+        raise SkyFileError(f"{path} is a folder: give the path of a sky file (.toml)") from None
+    except PermissionError:
+        raise SkyFileError(f"{path}: cannot read the sky file (permission denied)") from None
+    except UnicodeDecodeError as exc:
+        raise SkyFileError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+                           "save the sky file as UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise SkyFileError(f"{path}: not valid TOML: {exc}") from None
     try:
@@ -451,7 +458,13 @@ def from_dict(data: dict[str, Any], base_dir: Path = Path(".")) -> Sky:
         v.done()
     genres_table = root.sub("genres")
     for key in genres_table.table:
-        sky.genres.append(_genre(genres_table.sub(key), key, sky.animation))
+        layer = _genre(genres_table.sub(key), key, sky.animation)
+        twin = next((g.key for g in sky.genres if (g.genre, g.species) == (layer.genre, layer.species)), None)
+        if twin is not None:
+            # Two tables of one genre and species would bake twice over the same region (sigma adds up).
+            raise SkyFileError(f"genres.{key} and genres.{twin} are both {layer.genre} {layer.species}: keep one "
+                               f"table (give a second layer another species)")
+        sky.genres.append(layer)
     genres_table.done()
     root.done()
     return sky

@@ -1,7 +1,6 @@
 """Writing a bake to OpenVDB: grids ``density`` (sigma, 1/m) and ``mu``, world-space metres, atomic."""
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -66,11 +65,10 @@ def check_output(path: Path | str) -> Path:
         if generator != GENERATOR:
             raise ValueError(f"{path} exists and is not a VDB written by {GENERATOR}: it is left alone (choose "
                              f"another output, or remove the file first)")
-    folder = path.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"cannot write {path}: the folder {folder} is not writable")
+    try:
+        atomic.check_writable(path)
+    except atomic.OutputError as exc:
+        raise ValueError(str(exc)) from None
     return path
 
 

@@ -68,8 +68,10 @@ def volumes(scene, depsgraph):
         try:
             scale = getattr(obj, "multigenre_volume", None)
             density_scale = scale.density_scale if scale is not None else 1.0
-            out.append(vol.from_vdb(path, world_from_file=to_metres @ np.array(inst.matrix_world),
-                                    density_scale=density_scale))
+            volume = vol.from_vdb(path, world_from_file=to_metres @ np.array(inst.matrix_world),
+                                  density_scale=density_scale, budget_gb=scene.multigenre_sky.memory_budget_gb)
+            volume.warnings = [w.replace(str(path), f"volume '{obj.name}'") for w in volume.warnings]
+            out.append(volume)
         finally:
             if tmp:
                 os.unlink(tmp)

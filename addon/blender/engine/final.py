@@ -22,6 +22,8 @@ def render(engine, depsgraph):
         engine.report({"ERROR"}, str(exc))
         engine.error_set(str(exc))
         return
+    for warning in (w for v in render_scene.volumes for w in v.warnings):
+        engine.report({"WARNING"}, warning)
     layer = depsgraph.view_layer.name
 
     def on_tile(row0, row1, rgb, trans, depth):

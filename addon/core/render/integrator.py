@@ -133,8 +133,9 @@ def _cloud_values(clouds, model, x, y, z):  # noqa: ANN001, ANN202
 
 @njit(cache=True)
 def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, float], clouds: Clouds,
-                        model: Model | None, step: float, skip_step: float) -> float:
-    """Optical depth of the clouds from p along d, to the edge of the volumes' box."""
+                        model: Model | None, step_voxels: float, skip_step: float) -> float:
+    """Optical depth of the clouds from p along d, to the edge of the volumes' box, in steps of ``step_voxels``
+    voxels of the volume sampled."""
     t0, t1 = ray_box(p, d, clouds.box_min, clouds.box_max)
     if t1 <= 0.0 or t0 > t1:
         return 0.0
@@ -143,11 +144,11 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
     t = max(t0, 0.0)
     tau = 0.0
     while t < t1:
-        inside, skip = vol.brick_skip(clouds, px + t * dx, py + t * dy, pz + t * dz, dx, dy, dz)
+        inside, length = vol.brick_skip(clouds, px + t * dx, py + t * dy, pz + t * dz, dx, dy, dz)
         if not inside:
-            t += skip + 1e-6 * skip_step
+            t += length + 1e-6 * skip_step
             continue
-        dt = min(step, t1 - t)
+        dt = min(step_voxels * length, t1 - t)
         tm = t + 0.5 * dt
         s, _ = cloud_values(clouds, model, px + tm * dx, py + tm * dy, pz + tm * dz)
         tau += s * dt
@@ -205,7 +206,7 @@ def sun_cloud_transmittance(x: float, y: float, z: float, exact: bool, settings:
         return 1.0
     if exact:
         s = lighting.sun_direction
-        return math.exp(-cloud_optical_depth((x, y, z), (s[0], s[1], s[2]), clouds, model, settings.shadow_step,
+        return math.exp(-cloud_optical_depth((x, y, z), (s[0], s[1], s[2]), clouds, model, settings.shadow_step_voxels,
                                              settings.skip_step))
     return shadow_lookup(shadow, x, y, z)
 
@@ -337,11 +338,11 @@ def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> t
         if max(path.transmittance[0], path.transmittance[1], path.transmittance[2]) < settings.transmittance_min:
             break
         x, y, z = _point(ray, t)
-        inside, skip = vol.brick_skip(clouds, x, y, z, d[0], d[1], d[2])
+        inside, length = vol.brick_skip(clouds, x, y, z, d[0], d[1], d[2])
         if inside:
-            dt = settings.cloud_step * (1.0 + settings.step_growth * t)
+            dt = settings.cloud_step_voxels * length * (1.0 + settings.step_growth * t)
         else:
-            dt = skip + 1e-6 * settings.skip_step       # exactly to the next brick boundary
+            dt = length + 1e-6 * settings.skip_step     # exactly to the next brick boundary
         dt = min(dt, t1 - t)
         path, _ = step(ray, path, t, dt, inside, settings, lighting, shadow, clouds, model)
         if opaque_at == math.inf and path.cloud_transmittance < 0.5:

@@ -77,7 +77,7 @@ class Phase(NamedTuple):
 
 class Settings(NamedTuple):
     """The integrator's settings: one quality preset resolved for one scene (lengths in metres)."""
-    cloud_step: float
+    cloud_step_voxels: float    # the march's step in voxels of the finest volume holding cloud where it is
     step_growth: float          # per metre of distance
     atmosphere_steps: int
     transmittance_min: float    # rays stop when every channel of T falls below this
@@ -88,7 +88,7 @@ class Settings(NamedTuple):
     atmosphere: bool
     ground: bool
     sun_disk: bool
-    shadow_step: float          # step of exact secondary rays
+    shadow_step_voxels: float   # step of exact secondary rays, in voxels as cloud_step_voxels
     skip_step: float            # one brick: the nudge past a skipped brick's boundary
     exact_cloud_shadow: bool    # exact secondary rays for cloud samples (else the shadow volume) ...
     exact_air_shadow: bool      # ... for air samples
@@ -108,6 +108,7 @@ class Clouds(NamedTuple):
     occupancy: np.ndarray       # uint8: bricks whose trilinear reach holds sigma > 0, then super-bricks
     layout: np.ndarray          # (K,) VOLUME_LAYOUT
     world_to_index: np.ndarray  # (K, 3, 4)
+    voxel_size: np.ndarray      # (K,) each volume's finest voxel extent, metres: the march's step is per volume
     box_min: np.ndarray         # (3,) the union of the volumes' boxes
     box_max: np.ndarray
 
@@ -131,7 +132,7 @@ class Scene(NamedTuple):
 def empty_clouds() -> Clouds:
     box = np.zeros(3)
     return Clouds(np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.uint8),
-                  np.zeros(0, VOLUME_LAYOUT), np.zeros((0, 3, 4)), box, box)
+                  np.zeros(0, VOLUME_LAYOUT), np.zeros((0, 3, 4)), np.zeros(0), box, box)
 
 
 def no_shadow() -> ShadowVolume:

@@ -216,7 +216,7 @@ def settings_record(settings: RenderSettings, preset: dict[str, float | str],
             raise ValueError(f"quality setting {key} must be 'exact' or 'volume', got {preset[key]!r}")
     voxel = packed.min_voxel
     return records.Settings(
-        cloud_step=preset["cloud_step_voxels"] * voxel,
+        cloud_step_voxels=float(preset["cloud_step_voxels"]),
         step_growth=preset["step_growth_per_km"] / 1000.0,
         atmosphere_steps=int(preset["atmosphere_steps"]),
         transmittance_min=float(preset["transmittance_min"]),
@@ -227,7 +227,7 @@ def settings_record(settings: RenderSettings, preset: dict[str, float | str],
         atmosphere=bool(settings.atmosphere),
         ground=bool(settings.ground),
         sun_disk=bool(settings.sun_disk),
-        shadow_step=preset["shadow_step_voxels"] * voxel,
+        shadow_step_voxels=float(preset["shadow_step_voxels"]),
         skip_step=float(BRICK * voxel),
         exact_cloud_shadow=preset["cloud_shadows"] == "exact",
         exact_air_shadow=preset["air_shadows"] == "exact",

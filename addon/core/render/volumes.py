@@ -5,14 +5,14 @@ bake result, or from any ``.vdb`` file with a ``density`` grid (``mu`` is option
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
-from .. import bundled
+from .. import bundled, memory
 from ..grid import BRICK
 from .records import VOLUME_LAYOUT, Clouds
 
@@ -21,6 +21,23 @@ if TYPE_CHECKING:
 
 
 SUPER = 4                   # bricks per super-brick along each axis
+# Peak bytes per voxel of a volume held dense, from reading it to a packed render: sigma and mu as read, their
+# packed copies and the occupancy temporaries.  Measured 23 above the bake's own peak (a 600 x 600 x 175 sky,
+# draft, both scattering models); the light solve and the shadow volume stay within their own caps.
+DENSE_BYTES_PER_VOXEL = 32
+
+
+def check_dense_memory(dims: tuple[int, ...], budget_gb: float, what: str,
+                       advice: str = "crop the volume, coarsen its voxels") -> None:
+    """Refuse a volume whose dense grids would not fit ``budget_gb``, before they are allocated."""
+    needed = float(np.prod(dims, dtype=float)) * DENSE_BYTES_PER_VOXEL
+    machine = memory.physical_bytes()
+    if needed <= min(machine, budget_gb * 2 ** 30):
+        return
+    over = (f"more than this machine's memory ({machine / 2 ** 30:.1f} GiB); {advice}" if needed > machine else
+            f"above the memory budget of {budget_gb:g} GiB; {advice}, or raise the budget (bake.memory_budget_gb)")
+    raise ValueError(f"{what}: its voxels span {' x '.join(map(str, dims))}, which the renderer holds dense: "
+                     f"about {needed / 2 ** 30:.1f} GiB, {over}")
 
 
 @dataclass
@@ -29,6 +46,7 @@ class CloudVolume:
     mu: np.ndarray              # same shape, in [0, 1]
     index_to_world: np.ndarray  # (4, 4) affine: world = M @ (i, j, k, 1), metres
     name: str = "volume"
+    warnings: list[str] = field(default_factory=list)   # what was read under a stated rule (e.g. clipped)
 
     def world_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned world box (min xyz, max xyz) where the trilinear sigma can be above 0: one voxel beyond
@@ -46,7 +64,11 @@ class CloudVolume:
         return np.abs(self.index_to_world[:3, :3]).sum(axis=1)
 
 
-def from_bake(result: BakeResult) -> CloudVolume:
+SKY_ADVICE = "use coarser voxels (domain.voxel_size) or a smaller domain"
+
+
+def from_bake(result: BakeResult, budget_gb: float = 8.0) -> CloudVolume:
+    check_dense_memory(result.shape, budget_gb, f"the sky {result.sky.name!r}", SKY_ADVICE)
     sigma, mu = result.dense()
     d = result.sky.domain
     m = np.eye(4)
@@ -64,11 +86,11 @@ def _scalar_float_grid(grid: object, path: Path | str, name: str) -> None:
 
 
 def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, density_scale: float = 1.0,
-             max_voxels: int = 2 ** 28) -> CloudVolume:
+             budget_gb: float = 8.0) -> CloudVolume:
     """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres.
 
     Errors name the file: one that is not a readable VDB, a density or mu grid that is not a scalar float grid,
-    NaN or Inf values, or active voxels spread over more than ``max_voxels`` voxels (the renderer holds the
+    NaN or Inf values, or active voxels spread wider than ``budget_gb`` GiB can hold dense (the renderer holds the
     volume dense)."""
     vdb = bundled.openvdb()
     if not Path(path).is_file():
@@ -87,9 +109,7 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     else:
         lo, hi = density.evalActiveVoxelBoundingBox()
     dims = tuple(int(b - a) + 1 for a, b in zip(lo, hi))
-    if np.prod(dims, dtype=float) > max_voxels:
-        raise ValueError(f"{path}: its active voxels span {' x '.join(map(str, dims))} voxels, more than the "
-                         f"{max_voxels:.3g} the renderer can hold; crop the volume or coarsen its voxels")
+    check_dense_memory(dims, budget_gb, str(path))
     sigma = np.zeros(dims, np.float32)
     density.copyToArray(sigma, ijk=tuple(int(v) for v in lo))
     mu = np.ones(dims, np.float32)
@@ -97,9 +117,15 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
         _scalar_float_grid(by_name["mu"], path, "mu")
         mu[:] = 0.0
         by_name["mu"].copyToArray(mu, ijk=tuple(int(v) for v in lo))
-    for name, values in (("density", sigma), ("mu", mu)):
+    warnings = []
+    for name, values, top in (("density", sigma, np.inf), ("mu", mu, 1.0)):
         if not np.isfinite(values).all():
             raise ValueError(f"{path}: the '{name}' grid holds NaN or Inf values")
+        outside = int(np.count_nonzero((values < 0.0) | (values > top)))
+        if outside:
+            bounds = "[0, 1]" if top == 1.0 else "0 or above"
+            warnings.append(f"{path}: {outside} voxels of the '{name}' grid are outside {bounds} (from "
+                            f"{values.min():.3g} to {values.max():.3g}); they are read as the nearest bound")
     t = density.transform
     o = np.array(t.indexToWorld(tuple(float(v) for v in lo)))
     m = np.eye(4)
@@ -110,7 +136,7 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     m[:3, 3] = o
     if world_from_file is not None:
         m = np.asarray(world_from_file, float) @ m
-    return CloudVolume(np.clip(sigma * density_scale, 0.0, None), np.clip(mu, 0.0, 1.0), m, str(path))
+    return CloudVolume(np.clip(sigma * density_scale, 0.0, None), np.clip(mu, 0.0, 1.0), m, str(path), warnings)
 
 
 @dataclass
@@ -166,6 +192,7 @@ def pack(volumes: list[CloudVolume]) -> PackedVolumes:
         return np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt)
     clouds = Clouds(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
                     np.array(layout, VOLUME_LAYOUT), np.array(inv, np.float64).reshape(-1, 3, 4),
+                    np.array([v.min_voxel_size() for v in volumes], np.float64),
                     np.asarray(box_min, float), np.asarray(box_max, float))
     return PackedVolumes(clouds, min_voxel, len(volumes), axis_voxel)
 
@@ -230,12 +257,15 @@ def _cell_exit(f: float, g: float, n: int, cell: int, size: int) -> float:
 
 @njit(cache=True)
 def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float) -> tuple[bool, float]:
-    """Whether any volume's brick at a world point holds cloud; if none does, the distance along d to the nearest
-    brick boundary (or volume entry) of any volume, which the march can skip without missing a cloud.
+    """Whether any volume's brick at a world point holds cloud, and then the finest voxel size of those volumes
+    (the march steps by it, so a volume of fine voxels does not slow the march through coarse ones); if none
+    does, the distance along d to the nearest brick boundary (or volume entry) of any volume, which the march
+    can skip without missing a cloud.
 
     A volume reaches one voxel beyond its outer voxel centres, where trilinear sigma falls to 0: shifted index
     f = index + 0.5 in [-0.5, n + 0.5]; the edge bricks hold that margin."""
     skip = np.inf
+    voxel = np.inf
     occ = clouds.occupancy
     for k in range(clouds.layout.shape[0]):
         m = clouds.world_to_index[k]
@@ -266,12 +296,15 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
         if occ[v.super_offset + (si * v.sy + sj) * v.sz + sk]:
             bi, bj, bk = _brick_of(fx, nx, BRICK), _brick_of(fy, ny, BRICK), _brick_of(fz, nz, BRICK)
             if occ[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
-                return True, 0.0
+                voxel = min(voxel, clouds.voxel_size[k])
+                continue
             size = BRICK
         else:
             bi, bj, bk = si, sj, sk
         skip = min(skip, _cell_exit(fx, gx, nx, bi, size), _cell_exit(fy, gy, ny, bj, size),
                    _cell_exit(fz, gz, nz, bk, size))
+    if voxel < np.inf:
+        return True, voxel
     return False, skip
 
 
