@@ -1,2 +1,11 @@
 # The extension format needs the package next to blender_manifest.toml; the add-on lives in addon/.
-from .addon import register, unregister  # noqa: F401
+import os
+
+if __package__ and __package__.startswith("bl_ext."):
+    # Installed as an extension: compiled kernels and tables go to the extension's own user folder (which
+    # Blender keeps across upgrades and removes with the extension), not to a cache outside Blender's folders.
+    import bpy
+    os.environ.setdefault("MULTIGENRE_CACHE_DIR",
+                          bpy.utils.extension_path_user(__package__, path="cache", create=True))
+
+from .addon import register, unregister  # noqa: E402, F401

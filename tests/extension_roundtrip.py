@@ -8,6 +8,7 @@ import tempfile
 from pathlib import Path
 
 os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="multigenre-zip-")
+os.environ.pop("MULTIGENRE_CACHE_DIR", None)       # the extension must choose its own folder
 atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
 import bpy  # noqa: E402
 
@@ -25,6 +26,10 @@ bpy.context.scene.multigenre_sky.output_path = str(out_dir / "zip_bake.vdb")
 report["bake"] = sorted(bpy.ops.multigenre.bake())
 site = Path(os.environ["BLENDER_USER_RESOURCES"]) / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
 report["wheels_installed"] = sorted(p.name for p in site.iterdir()) if site.exists() else []
+import numba  # noqa: E402  (the bundled wheel, imported by the extension)
+
+report["kernel_cache"] = numba.config.CACHE_DIR
+report["user_resources"] = os.environ["BLENDER_USER_RESOURCES"]
 bpy.ops.preferences.addon_disable(module=module)
 report["disabled"] = module not in bpy.context.preferences.addons
 report["settings_left"] = hasattr(bpy.types.Scene, "multigenre_sky")

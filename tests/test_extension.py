@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 from conftest import REPO
@@ -40,5 +41,9 @@ def test_zip_installs_runs_and_uninstalls(extension_zip, tmp_path):
     assert report["load"] == ["FINISHED"] and report["bake"] == ["FINISHED"]
     assert (tmp_path / "zip_bake.vdb").stat().st_size > 0
     assert {"numba", "llvmlite"} <= set(report["wheels_installed"])
+    # The kernel cache lies in the extension's user folder, which the manifest's permissions cover.
+    cache = Path(report["kernel_cache"]).resolve()
+    assert cache.is_relative_to(Path(report["user_resources"]).resolve() / "extensions"), cache
+    assert "multigenre_clouds" in cache.parts
     assert report["disabled"] and not report["settings_left"] and report["classes_left"] == []
     assert not report["files_left"]

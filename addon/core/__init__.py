@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import time
 from pathlib import Path
 
 import numba
@@ -34,12 +35,14 @@ def _sources_digest() -> str:
 
 
 def _kernel_cache() -> Path:
-    """This version's kernel cache; the folders of other versions of the same package are removed."""
+    """This version's kernel cache; the folders of other versions of the same package are removed once unused
+    for an hour (a process of another version may still be compiling into its own)."""
     prefix = "numba-" + __name__.replace(".", "_") + "-"
     folder = cache_root() / (prefix + _sources_digest())
     if cache_root().is_dir():
         for old in cache_root().glob(prefix + "*"):
-            if old != folder and old.is_dir() and len(old.name) == len(folder.name):
+            if (old != folder and old.is_dir() and len(old.name) == len(folder.name)
+                    and time.time() - old.stat().st_mtime > 3600):
                 shutil.rmtree(old, ignore_errors=True)
     return folder
 
