@@ -241,8 +241,12 @@ def sky_documents(draw: st.DrawFn, files: dict[str, bytes], broken: bool) -> dic
         end = draw(_number(1, 20) if broken else st.integers(start, 20))
         doc["animation"] = {"frame_start": start, "frame_end": end,
                             "hours_per_frame": draw(_number(0.01, 10.0, broken))}
-    # The budget keeps valid skies small; a fuzzed one may ask for more than the machine has.
-    doc["bake"] = {"memory_budget_gb": draw(st.one_of(st.just(0.25), st.just(0.25), _number(0.001, 1e6, broken)))}
+    # The budget keeps valid skies small (their time follows their memory): at most 2 GiB, or an invalid one.
+    # A larger budget is a large job, not a hang: an 8,500 km sky allowed 323,221 GiB baked 70 % in 45 s.
+    budgets = [st.just(0.25), st.just(0.25), st.floats(0.001, 2.0)]
+    if broken:
+        budgets.append(st.sampled_from((0, -1, math.nan, math.inf, "x", True)))
+    doc["bake"] = {"memory_budget_gb": draw(st.one_of(*budgets))}
     genres = draw(st.lists(st.sampled_from(GENRES if broken else GENRES[:-3]), max_size=3, unique=True))
     if genres:
         doc["genres"] = {g: draw(genre_tables(g, files, broken)) for g in genres}
