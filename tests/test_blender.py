@@ -184,3 +184,56 @@ def test_engine_reports_a_missing_camera(blender, empty_scene, tmp_path):
     empty_scene.camera = None
     with pytest.raises(RuntimeError):
         blender.ops.render.render()
+
+
+def test_a_genre_and_its_species_load_their_defaults_and_reset_restores_them(blender, empty_scene, tmp_path):
+    from addon.core import genres as genre_table
+    s = _setup(empty_scene, tmp_path)
+    blender.ops.multigenre.add_genre(genre="cumulus")
+    g = s.genres[0]
+    mediocris = genre_table.defaults("cumulus", "mediocris")
+    congestus = genre_table.defaults("cumulus", "congestus")
+    assert g.species == "mediocris"                                 # the data's default, not the first species
+    assert g.thickness_m == pytest.approx(mediocris["thickness_m"])
+    g.species = "congestus"
+    assert congestus["thickness_m"] != mediocris["thickness_m"]
+    assert all(getattr(g, k) == pytest.approx(v) for k, v in congestus.items())
+    g.thickness_m = 123.0
+    assert blender.ops.multigenre.reset_genre() == {"FINISHED"}
+    assert g.thickness_m == pytest.approx(congestus["thickness_m"])
+    blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "genres" / "cumulus_congestus.toml"))
+    loaded = s.genres[0]                                            # a sky file's own values survive the load
+    from addon.core import sky as sky_mod
+    expected = sky_mod.load(REPO / "examples" / "genres" / "cumulus_congestus.toml").genres[0].params
+    assert all(getattr(loaded, k) == pytest.approx(v) for k, v in expected.items())
+
+
+def test_a_bake_with_no_enabled_genre_is_refused(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    with pytest.raises(RuntimeError, match="Nothing to bake"):
+        blender.ops.multigenre.bake()
+    blender.ops.multigenre.add_genre(genre="stratus")
+    s.genres[0].enabled = False
+    with pytest.raises(RuntimeError, match="Nothing to bake"):
+        blender.ops.multigenre.bake()
+    assert not (tmp_path / "sky.vdb").exists() and "Multigenre Sky" not in blender.data.objects
+
+
+def test_the_engine_takes_the_skys_sun_without_a_light_and_names_the_lights_it_does_not_render(blender,
+                                                                                              empty_scene):
+    export = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    s = empty_scene.multigenre_sky
+    s.sun_elevation, s.sun_azimuth = 12.0, 250.0
+    for light in list(blender.data.lights):
+        blender.data.lights.remove(light)
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    sun = export.sun(empty_scene, depsgraph)
+    assert (sun.elevation_deg, sun.azimuth_deg) == (12.0, 250.0)          # no fixed 35 / 135 any more
+    assert export.unrendered_lights(depsgraph) == []
+    for name, kind in (("Lamp", "POINT"), ("Key", "SUN"), ("Rim", "SUN")):
+        empty_scene.collection.objects.link(blender.data.objects.new(name, blender.data.lights.new(name, kind)))
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    depsgraph.update()
+    assert sorted(export.unrendered_lights(depsgraph)) in (["Lamp (point)", "Rim (sun)"],
+                                                           ["Key (sun)", "Lamp (point)"])
+    assert export.sun(empty_scene, depsgraph).elevation_deg == pytest.approx(90.0)   # a light's default points down

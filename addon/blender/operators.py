@@ -47,9 +47,24 @@ class MULTIGENRE_OT_add_genre(bpy.types.Operator):
     def execute(self, context):
         settings = context.scene.multigenre_sky
         item = settings.genres.add()
-        item.genre = self.genre
-        item.reset_parameters()
+        item.genre = self.genre                 # its default species and parameters (properties.py)
         settings.active_genre = len(settings.genres) - 1
+        return {"FINISHED"}
+
+
+class MULTIGENRE_OT_reset_genre(bpy.types.Operator):
+    """Reset the active genre's parameters to its species' defaults"""
+    bl_idname = "multigenre.reset_genre"
+    bl_label = "Reset to Defaults"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return len(context.scene.multigenre_sky.genres) > 0
+
+    def execute(self, context):
+        settings = context.scene.multigenre_sky
+        settings.genres[settings.active_genre].reset_parameters()
         return {"FINISHED"}
 
 
@@ -93,11 +108,16 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         reader = node_sky.sky_of if self.source == "NODES" else self._settings_sky
         try:
             if self.frames == "CURRENT":
-                return [(scene.frame_current, reader(scene, settings, frame=scene.frame_current))], pattern
-            return self._range_skies(scene, settings, reader), volume.sequence_pattern(pattern)
+                prepared = [(scene.frame_current, reader(scene, settings, frame=scene.frame_current))], pattern
+            else:
+                prepared = self._range_skies(scene, settings, reader), volume.sequence_pattern(pattern)
         except (sky_mod.SkyFileError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return None
+        if not any(sky.genres for _, sky in prepared[0]):
+            self.report({"ERROR"}, "Nothing to bake: the sky has no enabled genre (add one with Add Genre)")
+            return None
+        return prepared
 
     @staticmethod
     def _settings_sky(scene, settings, frame=None, **kw):
@@ -208,4 +228,5 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         return self._finish(context, self._skies, self._pattern, *self._state["result"])
 
 
-classes = (MULTIGENRE_OT_load_sky, MULTIGENRE_OT_add_genre, MULTIGENRE_OT_remove_genre, MULTIGENRE_OT_bake)
+classes = (MULTIGENRE_OT_load_sky, MULTIGENRE_OT_add_genre, MULTIGENRE_OT_reset_genre, MULTIGENRE_OT_remove_genre,
+           MULTIGENRE_OT_bake)

@@ -72,7 +72,9 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
     @staticmethod
     def _draw_genre(layout, g):
         box = layout.box()
-        box.prop(g, "species")
+        row = box.row(align=True)
+        row.prop(g, "species")
+        row.operator("multigenre.reset_genre", text="", icon="LOOP_BACK")
         box.prop(g, "coverage_source")
         if g.coverage_source == "CONSTANT":
             box.prop(g, "coverage_value")

@@ -27,6 +27,17 @@ def _species_items(self, context):
     return [(s or "NONE", s.capitalize() or "-", "") for s in names]
 
 
+def _genre_changed(self, context):
+    """A genre chosen in the UI takes its default species, and with it that species' parameters."""
+    g = genre_table.modelled_genres().get(self.genre)
+    self.species = (g.default_species or "NONE") if g else "NONE"
+    self.reset_parameters()
+
+
+def _species_changed(self, context):
+    self.reset_parameters()
+
+
 def _genre_parameter_annotations():
     """One property per parameter of either kind (shared names have the same bounds in both files)."""
     out = {}
@@ -57,8 +68,10 @@ class MULTIGENRE_PG_coverage_key(bpy.types.PropertyGroup):
 
 class MULTIGENRE_PG_genre(bpy.types.PropertyGroup):
     __annotations__ = {
-        "genre": EnumProperty(name="Genre", items=_genre_items),
-        "species": EnumProperty(name="Species", items=_species_items),
+        "genre": EnumProperty(name="Genre", items=_genre_items, update=_genre_changed,
+                              description="Cloud genre; choosing one loads its default species' parameters"),
+        "species": EnumProperty(name="Species", items=_species_items, update=_species_changed,
+                                description="Species of the genre; choosing one loads its parameters"),
         "enabled": BoolProperty(name="Enabled", default=True),
         "coverage_source": EnumProperty(name="Coverage", items=[
             ("CONSTANT", "Constant", "The same coverage everywhere"),

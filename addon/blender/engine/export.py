@@ -34,15 +34,30 @@ def camera(scene, obj, width, height):
                           clip=(data.clip_start * s, data.clip_end * s))
 
 
-def sun(depsgraph):
-    """The first Sun light: its +Z axis points at the sun; strength is the irradiance."""
+def sun(scene, depsgraph):
+    """The sun: the first Sun light (its +Z axis points at the sun, its strength is the irradiance), else the
+    sky settings' Sun Elevation and Azimuth, so a sky without a light is lit as its settings say."""
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type == "LIGHT" and obj.data.type == "SUN":
             return sky_mod.Sun.from_direction(inst.matrix_world.to_3x3().col[2], irradiance=obj.data.energy,
                                               color=tuple(obj.data.color),
                                               angular_radius=max(obj.data.angle / 2.0, 1e-4))
-    return sky_mod.Sun(35.0, 135.0, irradiance=1.0)
+    s = scene.multigenre_sky
+    return sky_mod.Sun(s.sun_elevation, s.sun_azimuth, irradiance=1.0)
+
+
+def unrendered_lights(depsgraph):
+    """Lights the engine does not render (it renders one sun): their names, for a warning."""
+    names, suns = [], 0
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type == "LIGHT":
+            if obj.data.type == "SUN" and suns == 0:
+                suns += 1
+            else:
+                names.append(f"{obj.name} ({obj.data.type.lower()})")
+    return names
 
 
 def volumes(scene, depsgraph):
@@ -104,4 +119,4 @@ def terrain(scene, depsgraph):
 
 def render_scene(scene, depsgraph, width, height):
     return R.RenderScene(camera(scene, scene.camera.evaluated_get(depsgraph) if scene.camera else None, width,
-                                height), sun(depsgraph), volumes(scene, depsgraph), terrain(scene, depsgraph))
+                                height), sun(scene, depsgraph), volumes(scene, depsgraph), terrain(scene, depsgraph))

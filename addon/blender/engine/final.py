@@ -24,6 +24,9 @@ def render(engine, depsgraph):
         return
     for warning in (w for v in render_scene.volumes for w in v.warnings):
         engine.report({"WARNING"}, warning)
+    others = export.unrendered_lights(depsgraph)
+    if others:
+        engine.report({"WARNING"}, f"Not rendered (the engine renders one sun): {', '.join(others)}")
     layer = depsgraph.view_layer.name
 
     def on_tile(row0, row1, rgb, trans, depth):

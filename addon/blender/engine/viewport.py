@@ -32,7 +32,7 @@ class Session:
         scene = depsgraph.scene
         self.settings = export.settings(scene)
         self.settings.quality = "draft"
-        self.scene = R.RenderScene(None, export.sun(depsgraph), export.volumes(scene, depsgraph))
+        self.scene = R.RenderScene(None, export.sun(scene, depsgraph), export.volumes(scene, depsgraph))
         self.level = 0
         self.key = None
 
