@@ -237,3 +237,24 @@ def test_the_engine_takes_the_skys_sun_without_a_light_and_names_the_lights_it_d
     assert sorted(export.unrendered_lights(depsgraph)) in (["Lamp (point)", "Rim (sun)"],
                                                            ["Key (sun)", "Lamp (point)"])
     assert export.sun(empty_scene, depsgraph).elevation_deg == pytest.approx(90.0)   # a light's default points down
+
+
+def test_an_engine_failure_is_an_error_of_the_render_not_a_black_frame(blender, empty_scene, tmp_path,
+                                                                      monkeypatch):
+    final = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.final", fromlist=["final"])
+    _engine_scene(blender, empty_scene, tmp_path)
+
+    def fails(*args, **kwargs):
+        raise RuntimeError("a kernel failed")
+    monkeypatch.setattr(final.R, "render", fails)
+    with pytest.raises(RuntimeError, match="the render failed: RuntimeError: a kernel failed"):
+        blender.ops.render.render()
+
+
+def test_exact_mie_without_miepython_says_what_to_choose(monkeypatch):
+    import sys
+
+    from addon.core.render import phase
+    monkeypatch.setitem(sys.modules, "miepython", None)            # as in an installation without it
+    with pytest.raises(ValueError, match="needs the miepython package.*Jendersie-d'Eon"):
+        phase.mie_table(n_theta=7, n_radii=3)                       # parameters no cached table has

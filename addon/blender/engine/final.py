@@ -1,4 +1,6 @@
 """Final renders (F12, animation, headless): bands of rows, written into the render result as they finish."""
+import traceback
+
 import numpy as np
 
 from ...core.render import renderer as R
@@ -12,15 +14,24 @@ def _size(scene):
     return int(r.resolution_x * r.resolution_percentage / 100), int(r.resolution_y * r.resolution_percentage / 100)
 
 
+def _fail(engine, exc):
+    """Any failure is the render's error (Blender's report; a headless render fails), never a black frame."""
+    if not isinstance(exc, ValueError):         # a bad setting says what to change; anything else, where
+        traceback.print_exc()
+    message = str(exc) if isinstance(exc, ValueError) else f"the render failed: {type(exc).__name__}: {exc}"
+    engine.report({"ERROR"}, message)
+    engine.error_set(message)
+
+
 def render(engine, depsgraph):
     scene = depsgraph.scene
     width, height = _size(scene)
     try:
         render_scene = export.render_scene(scene, depsgraph, width, height)
         settings = export.settings(scene)
-    except ValueError as exc:
-        engine.report({"ERROR"}, str(exc))
-        engine.error_set(str(exc))
+        settings.check()
+    except Exception as exc:
+        _fail(engine, exc)
         return
     for warning in (w for v in render_scene.volumes for w in v.warnings):
         engine.report({"WARNING"}, warning)
@@ -49,8 +60,7 @@ def render(engine, depsgraph):
     try:
         out = R.render(render_scene, settings, width, height, progress=progress, should_cancel=engine.test_break,
                        tile_rows=32, on_tile=on_tile)
-    except ValueError as exc:
-        engine.report({"ERROR"}, str(exc))
-        engine.error_set(str(exc))
+    except Exception as exc:
+        _fail(engine, exc)
         return
     engine.update_stats("", f"Multigenre Sky | {out.stats['seconds']:.1f} s")

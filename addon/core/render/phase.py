@@ -162,7 +162,12 @@ def mie_table(r_eff_um: float = 10.0, v_eff: float = 0.1, wavelength_um: float =
     if path.exists():
         data = np.load(path)
         return data["cos"], data["values"]
-    import miepython
+    try:
+        import miepython
+    except ImportError:
+        raise ValueError("the exact Mie phase function needs the miepython package, which this installation "
+                         "does not have: choose the Jendersie-d'Eon phase function (the default, its fit) or "
+                         "install miepython") from None
     # theta grid: dense near the forward peak.
     t = np.linspace(0.0, 1.0, n_theta)
     theta = math.pi * t ** 2
