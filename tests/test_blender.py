@@ -258,3 +258,19 @@ def test_exact_mie_without_miepython_says_what_to_choose(monkeypatch):
     monkeypatch.setitem(sys.modules, "miepython", None)            # as in an installation without it
     with pytest.raises(ValueError, match="needs the miepython package.*Jendersie-d'Eon"):
         phase.mie_table(n_theta=7, n_radii=3)                       # parameters no cached table has
+
+
+def test_a_bake_in_an_unsaved_file_goes_to_the_extensions_folder_not_the_working_folder(blender, empty_scene,
+                                                                                        tmp_path, monkeypatch):
+    import os
+    monkeypatch.chdir(tmp_path)
+    s = _setup(empty_scene, tmp_path)
+    s.output_path = "//clouds/unsaved_test.vdb"
+    blender.ops.multigenre.add_genre(genre="stratus")
+    assert not blender.data.filepath
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    written = blender.path.abspath(s.volume_object.data.filepath)
+    user = os.path.realpath(os.environ["BLENDER_USER_RESOURCES"])
+    assert os.path.realpath(written).startswith(user) and written.endswith("unsaved_test.vdb"), written
+    assert not (tmp_path / "clouds").exists()                       # nothing in the working folder
+    os.remove(written)

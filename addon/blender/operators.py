@@ -150,6 +150,9 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         for w in sorted({w for r in results for w in r.warnings}):
             self.report({"WARNING"}, w)
+        if not bpy.data.filepath and context.scene.multigenre_sky.output_path.startswith("//"):
+            self.report({"WARNING"}, f"The .blend file is not saved: baked into {volume.unsaved_folder()}; save "
+                                     f"the file and bake again to keep the VDB beside it")
         seconds = sum(r["seconds"] for r in records)
         reused = sum(len(r["reused"]) for r in records)
         what = paths[0] if len(paths) == 1 else f"{len(paths)} frames ({reused} genre bakes reused) at {pattern}"

@@ -18,11 +18,22 @@ def blend_path(path):
     return path
 
 
+def unsaved_folder():
+    """Where a bake of an unsaved file goes: the extension's user folder (kept across sessions and upgrades),
+    not the process's working folder."""
+    package = __package__.rpartition(".addon.")[0]
+    try:
+        return bpy.utils.extension_path_user(package, path="unsaved_bakes", create=True)
+    except ValueError:                          # not installed as an extension
+        return os.path.join(bpy.app.tempdir or os.path.abspath("."), "multigenre_unsaved_bakes")
+
+
 def output_path(settings):
-    """Absolute path of the bake output; unsaved files resolve '//' against the working folder."""
+    """Absolute path of the bake output; in an unsaved file a relative ('//') path resolves against
+    ``unsaved_folder()``."""
     path = settings.output_path
     if path.startswith("//") and not bpy.data.filepath:
-        return os.path.abspath(path[2:])
+        return os.path.join(unsaved_folder(), path[2:])
     return bpy.path.abspath(path)
 
 
