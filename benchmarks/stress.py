@@ -40,12 +40,24 @@ def generate(n: int, random_seed: int) -> list[fuzz.Case]:
     return cases
 
 
+def warm_up() -> None:
+    """Compile the kernels once before the cases, so that no case's time includes a compile."""
+    sky = (b'[domain]\nx = [-400.0, 400.0]\ny = [-400.0, 400.0]\nz = [0.0, 1500.0]\nvoxel_size = 50.0\n'
+           b'[genres.stratus]\ncoverage = 1.0\n[genres.cumulonimbus]\ncoverage = 1.0\n')
+    with tempfile.TemporaryDirectory(prefix="multigenre-stress-") as folder:
+        for args in (["bake", "sky.toml", "-o", "out/sky.vdb", "-q"],
+                     ["render", "sky.toml", "-o", "out/sky.exr", "--width", "8", "--height", "6", "--quality",
+                      "draft", "-q"]):
+            fuzz.run(fuzz.Case({"sky.toml": sky}, args), Path(folder), time_bound_s=1800.0)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=int, default=1000)
     p.add_argument("--seed", type=int, default=2026)
     p.add_argument("--jobs", type=int, default=2, help="cases run at once (each is its own process)")
     args = p.parse_args()
+    warm_up()
     start = time.perf_counter()
     cases = generate(args.cases, args.seed)
     outcomes = []

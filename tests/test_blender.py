@@ -274,3 +274,13 @@ def test_a_bake_in_an_unsaved_file_goes_to_the_extensions_folder_not_the_working
     assert os.path.realpath(written).startswith(user) and written.endswith("unsaved_test.vdb"), written
     assert not (tmp_path / "clouds").exists()                       # nothing in the working folder
     os.remove(written)
+
+
+def test_the_bake_operator_checks_its_output_before_baking(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    blender.ops.multigenre.add_genre(genre="stratus")
+    (tmp_path / "notes").write_text("my notes")
+    s.output_path = str(tmp_path / "notes" / "sky.vdb")
+    with pytest.raises(RuntimeError, match="notes is a file, not a folder"):
+        blender.ops.multigenre.bake()
+    assert (tmp_path / "notes").read_text() == "my notes"
