@@ -379,3 +379,20 @@ def test_work_beyond_the_memory_budget_is_refused_before_it_is_allocated(tmp_pat
         from_sky.scene(wide)
     wide.memory_budget_gb = 16.0
     from_sky.check_memory(wide)
+
+
+def test_a_map_the_wind_carries_out_of_the_domain_is_reported():
+    from addon.core import coverage
+    domain = sky_mod.Domain(x=(-5000.0, 5000.0), y=(-5000.0, 5000.0), z=(0.0, 3000.0), voxel_size=250.0)
+    painted = sky_mod.Coverage(source="array", array=np.ones((8, 8)))
+    for shift, expect in (((0.0, 0.0), None), ((3000.0, 0.0), None),
+                          ((36000.0, 0.0), "the wind has carried it 36.0 km by frame 2")):
+        warnings = []
+        field = coverage.sample(painted, domain, warnings=warnings, frame=2, shift=shift)
+        assert (field.max() > 0) == (expect is None)
+        assert (warnings == []) if expect is None else (expect in warnings[0] and "no cloud" in warnings[0])
+    away = sky_mod.Coverage(source="array", array=np.ones((8, 8)), extent_x=(20000.0, 30000.0),
+                            extent_y=(-5000.0, 5000.0))
+    warnings = []
+    coverage.sample(away, domain, warnings=warnings)
+    assert "its extent does not overlap the domain" in warnings[0]

@@ -8,6 +8,7 @@ first map, after the last the last.  The wind carries the map: at a shift s
 from __future__ import annotations
 
 import functools
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -129,6 +130,12 @@ def sample(cov: Coverage, domain: Domain, seed: int = 0, stream: int = 0, warnin
         xs, ys = maps.column_centres(domain)
         field = maps.sample_map(np.clip(img, 0.0, 1.0), cov.extent_x or domain.x, cov.extent_y or domain.y,
                                 xs - shift[0], ys - shift[1], cov.outside)
+        if hi > 0 and field.max() <= 0 and warnings is not None:
+            # A painted map the wind has carried away leaves an empty sky without a word otherwise.
+            why = (f"the wind has carried it {math.hypot(*shift) / 1000:.1f} km by frame {frame:g}, out of the "
+                   f"domain (lower the wind or the hours per frame, or lay the map over a larger extent)"
+                   if any(shift) else "its extent does not overlap the domain")
+            warnings.append(f"coverage {label}: no cloud of this genre is left in the domain: {why}")
     elif cov.source == "procedural":
         field = _procedural(cov, domain, seed, stream, shift)
     else:
