@@ -284,3 +284,30 @@ def test_the_bake_operator_checks_its_output_before_baking(blender, empty_scene,
     with pytest.raises(RuntimeError, match="notes is a file, not a folder"):
         blender.ops.multigenre.bake()
     assert (tmp_path / "notes").read_text() == "my notes"
+
+
+def test_every_setting_and_operator_has_a_one_line_tooltip(blender):
+    missing, seen = [], set()
+
+    def walk(struct):
+        if struct.identifier in seen:
+            return
+        seen.add(struct.identifier)
+        for p in struct.properties:
+            if p.identifier in ("rna_type", "name"):
+                continue
+            if not p.description:
+                missing.append(f"{struct.identifier}.{p.identifier}")
+            if p.type in ("POINTER", "COLLECTION") and p.fixed_type.identifier.startswith("MULTIGENRE"):
+                walk(p.fixed_type)
+    for owner in (blender.types.Scene, blender.types.Object):
+        for p in owner.bl_rna.properties:
+            if p.identifier.startswith("multigenre"):
+                walk(p.fixed_type)
+    for name in dir(blender.ops.multigenre):
+        rna = getattr(blender.ops.multigenre, name).get_rna_type()
+        if not rna.description or "\n" in rna.description:
+            missing.append(f"operator {name}: {rna.description!r}")
+        missing += [f"operator {name}.{p.identifier}" for p in rna.properties
+                    if p.identifier != "rna_type" and not p.is_hidden and not p.description]
+    assert len(seen) >= 5 and missing == []

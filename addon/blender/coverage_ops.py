@@ -118,7 +118,7 @@ class MULTIGENRE_OT_load_coverage_image(_GenreOperator, bpy.types.Operator):
     bl_label = "Load Coverage Image"
     bl_options = {"REGISTER", "UNDO"}
 
-    filepath: StringProperty(subtype="FILE_PATH")
+    filepath: StringProperty(subtype="FILE_PATH", description="The coverage map image to load")
     filter_glob: StringProperty(default="*.png;*.exr;*.tif;*.tiff;*.jpg", options={"HIDDEN"})
 
     def execute(self, context):
@@ -271,7 +271,8 @@ class MULTIGENRE_OT_coverage_key_move(_GenreOperator, bpy.types.Operator):
     bl_label = "Move Coverage Key"
     bl_options = {"REGISTER", "UNDO"}
 
-    direction: EnumProperty(items=[("UP", "Up", ""), ("DOWN", "Down", "")])
+    direction: EnumProperty(name="Direction", description="Move the key up or down the list",
+                           items=[("UP", "Up", ""), ("DOWN", "Down", "")])
 
     def execute(self, context):
         item = active_genre(context)

@@ -59,8 +59,8 @@ def sky_of(scene, settings, frame=None, **kw):
 
 
 class MULTIGENRE_OT_add_node_sky(bpy.types.Operator):
-    """Show the sky live with Geometry Nodes: a Volume object whose modifier evaluates the genres' node groups
-    (preview voxels in the viewport, final voxels in renders)"""
+    bl_description = ("Show the sky live with Geometry Nodes: a Volume object whose modifier evaluates the "
+                     "genres' node groups (preview voxels in the viewport, final voxels in renders)")
     bl_idname = "multigenre.add_node_sky"
     bl_label = "Add Node Sky"
     bl_options = {"REGISTER", "UNDO"}

@@ -16,7 +16,7 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
     bl_label = "Load Sky File"
     bl_options = {"REGISTER", "UNDO"}
 
-    filepath: StringProperty(subtype="FILE_PATH")
+    filepath: StringProperty(subtype="FILE_PATH", description="The sky file (.toml) to load")
     filter_glob: StringProperty(default="*.toml", options={"HIDDEN"})
 
     def execute(self, context):
@@ -41,7 +41,7 @@ class MULTIGENRE_OT_add_genre(bpy.types.Operator):
     bl_label = "Add Genre"
     bl_options = {"REGISTER", "UNDO"}
 
-    genre: bpy.props.EnumProperty(name="Genre", items=lambda self, ctx: [
+    genre: bpy.props.EnumProperty(name="Genre", description="The genre to add", items=lambda self, ctx: [
         (g, g.capitalize(), "") for g in sky_mod.genre_table.modelled_genres()])
 
     def execute(self, context):
@@ -86,17 +86,17 @@ class MULTIGENRE_OT_remove_genre(bpy.types.Operator):
 
 
 class MULTIGENRE_OT_bake(bpy.types.Operator):
-    """Bake the scene's sky to OpenVDB (one file, or a numbered sequence over the frame range) and show it
-    in a Volume object (Esc cancels)"""
+    bl_description = ("Bake the scene's sky to OpenVDB (one file, or a numbered sequence over the frame range) "
+                     "and show it in a Volume object (Esc cancels)")
     bl_idname = "multigenre.bake"
     bl_label = "Bake Sky"
     bl_options = {"REGISTER", "UNDO"}
 
-    frames: EnumProperty(name="Frames", items=[
+    frames: EnumProperty(name="Frames", description="The current frame, or the scene's frame range", items=[
         ("CURRENT", "Current Frame", "Bake the current frame to the output file"),
         ("RANGE", "Frame Range", "Bake the scene's frame range to a VDB sequence (output_####.vdb); genres "
                                  "whose coverage did not change between frames are not re-evaluated")])
-    source: EnumProperty(name="Source", items=[
+    source: EnumProperty(name="Source", description="Which sky to bake", items=[
         ("SETTINGS", "Sky Settings", "The sky settings of the Clouds panel"),
         ("NODES", "Node Sky", "The node-sky object's Geometry Nodes values (as its modifier shows them)")])
 

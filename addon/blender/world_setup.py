@@ -116,8 +116,9 @@ def setup(scene, calibrate=True):
 
 
 class MULTIGENRE_OT_setup_world(bpy.types.Operator):
-    """Add a Sun light and a Sky Texture world matched to the Multigenre Sky engine (sun direction, sunlight
-    through the air, zenith brightness), so Cycles and EEVEE renders compare with the engine's"""
+    bl_description = ("Add a Sun light and a Sky Texture world matched to the Multigenre Sky engine (sun "
+                     "direction, sunlight through the air, zenith brightness), so Cycles and EEVEE renders "
+                     "compare with the engine's")
     bl_idname = "multigenre.setup_world"
     bl_label = "Match World and Sun"
     bl_options = {"REGISTER", "UNDO"}
