@@ -264,7 +264,8 @@ def test_a_bake_in_an_unsaved_file_goes_to_the_extensions_folder_not_the_working
                                                                                         tmp_path, monkeypatch):
     import os
     monkeypatch.chdir(tmp_path)
-    s = _setup(empty_scene, tmp_path)
+    blender.ops.wm.read_homefile(use_empty=True)                  # an earlier test may have saved its file
+    s = _setup(blender.context.scene, tmp_path)
     s.output_path = "//clouds/unsaved_test.vdb"
     blender.ops.multigenre.add_genre(genre="stratus")
     assert not blender.data.filepath
@@ -311,3 +312,29 @@ def test_every_setting_and_operator_has_a_one_line_tooltip(blender):
         missing += [f"operator {name}.{p.identifier}" for p in rna.properties
                     if p.identifier != "rna_type" and not p.is_hidden and not p.description]
     assert len(seen) >= 5 and missing == []
+
+
+def test_loading_a_sky_file_sets_up_what_its_first_render_needs(blender, empty_scene):
+    from addon.core import sky as sky_mod
+    export = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    for light in list(blender.data.lights):
+        blender.data.lights.remove(light)
+    empty_scene.camera = None
+    empty_scene.render.engine = "BLENDER_EEVEE"
+    empty_scene.cycles.volume_bounces = 0
+    path = REPO / "examples" / "quickstart.toml"
+    assert blender.ops.multigenre.load_sky(filepath=str(path)) == {"FINISHED"}
+    sky = sky_mod.load(path)
+    cam = empty_scene.camera
+    assert tuple(cam.matrix_world.translation) == pytest.approx(sky.camera.position)
+    assert cam.data.lens == pytest.approx(sky.camera.focal_mm)
+    assert cam.data.clip_end > 20000.0                             # the startup camera's 100 m hid the clouds
+    sun = export.sun(empty_scene, blender.context.evaluated_depsgraph_get())
+    assert (sun.elevation_deg, sun.azimuth_deg) == pytest.approx((30.0, 120.0), abs=1e-4)
+    assert empty_scene.render.engine == "MULTIGENRE_SKY" and empty_scene.view_settings.exposure == 3.0
+    assert empty_scene.cycles.volume_bounces >= 16
+    own = empty_scene.camera.matrix_world.copy()
+    sky_file = REPO / "examples" / "genres" / "stratus.toml"             # no [camera] position: framing kept
+    if sky_mod.load(sky_file).camera.position is None:
+        blender.ops.multigenre.load_sky(filepath=str(sky_file))
+        assert empty_scene.camera.matrix_world == own

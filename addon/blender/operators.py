@@ -2,12 +2,12 @@
 import threading
 
 import bpy
-from bpy.props import EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from ..core import bake as bake_mod
 from ..core import sequence
 from ..core import sky as sky_mod
-from . import coverage_ops, node_sky, sky_bridge, volume
+from . import coverage_ops, node_sky, scene_setup, sky_bridge, volume
 
 
 class MULTIGENRE_OT_load_sky(bpy.types.Operator):
@@ -18,6 +18,9 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
 
     filepath: StringProperty(subtype="FILE_PATH", description="The sky file (.toml) to load")
     filter_glob: StringProperty(default="*.toml", options={"HIDDEN"})
+    setup_scene: BoolProperty(name="Set Up Scene", default=True,
+                              description="Also set the sky file's camera, sun and render settings, a clip end "
+                                          "past the sky, the engine's exposure and Cycles' volume bounces")
 
     def execute(self, context):
         try:
@@ -28,6 +31,8 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
         sky_bridge.from_sky(sky, context.scene.multigenre_sky, coverage_ops.load_image)
         if sky.animation.frame_end > sky.animation.frame_start:
             context.scene.frame_start, context.scene.frame_end = sky.animation.frame_start, sky.animation.frame_end
+        if self.setup_scene:
+            self.report({"INFO"}, f"Set up {scene_setup.prepare(context.scene, sky)}")
         return {"FINISHED"}
 
     def invoke(self, context, event):
