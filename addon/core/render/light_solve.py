@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, NamedTuple
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -34,6 +33,10 @@ if TYPE_CHECKING:
     from .records import Clouds, Phase
 
 BATCH = 4096                    # photons per batch; each batch has its own random stream
+# Batches are summed in LANES fixed lanes (lane l traces batches l, l + LANES, ...), run in parallel, then added
+# in lane order, so that an image does not depend on the number of threads or on their scheduling: a farm's
+# workers with one thread each render what a 16-thread workstation renders, bit for bit.
+LANES = 16
 MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are capped (a safeguard, never reached)
 # After this many scatterings a photon's direction has forgotten where it came from (g^30 < 0.01 for g = 0.85),
 # and it goes on in the similar medium of the diffusion regime: sigma (1 - g), isotropic, which has the same
@@ -305,8 +308,8 @@ def _box_areas(grid: LightGrid) -> tuple[float, float, float]:
 def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, batches: int, seed: int,
               tally: np.ndarray, ground: np.ndarray, flux: np.ndarray) -> None:
     """Trace batches * BATCH photons of the sun (propagating along ``direction``, irradiance across the beam),
-    entering through the box's faces in proportion to their projected areas; tally[thread], ground[thread] and
-    flux[thread] as _trace's."""
+    entering through the box's faces in proportion to their projected areas; tally[lane], ground[lane] and
+    flux[lane] as _trace's."""
     dx, dy, dz = direction[0], direction[1], direction[2]
     ax, ay, az = _box_areas(grid)
     px, py, pz = ax * abs(dx), ay * abs(dy), az * abs(dz)
@@ -316,15 +319,15 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, ba
     state, r0 = _uniform(np.uint64(seed))
     state, r1 = _uniform(state)
     state, r2 = _uniform(state)
-    for b in prange(batches):
-        t = numba.get_thread_id()
-        state = np.uint64(seed * 1_000_003 + b)
-        for n in range(b * BATCH, (b + 1) * BATCH):
-            # Photon n's entry: the face by the first coordinate of R3, the point on it by the other two.
-            a = (r0 + n * R3[0]) % 1.0 * total
-            face = 0 if a < px else (1 if a < px + py else 2)
-            x, y, z = _entry(grid, dx, dy, dz, face, (r1 + n * R3[1]) % 1.0, (r2 + n * R3[2]) % 1.0)
-            state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[t], ground[t], flux[t])
+    for lane in prange(LANES):
+        for b in range(lane, batches, LANES):
+            state = np.uint64(seed * 1_000_003 + b)
+            for n in range(b * BATCH, (b + 1) * BATCH):
+                # Photon n's entry: the face by the first coordinate of R3, the point on it by the other two.
+                a = (r0 + n * R3[0]) % 1.0 * total
+                face = 0 if a < px else (1 if a < px + py else 2)
+                x, y, z = _entry(grid, dx, dy, dz, face, (r1 + n * R3[1]) % 1.0, (r2 + n * R3[2]) % 1.0)
+                state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[lane], ground[lane], flux[lane])
 
 
 @njit(parallel=True, cache=True)
@@ -338,28 +341,28 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
     total = top + sides_x + sides_y
     scale = math.pi * total / (batches * BATCH)
     w = (radiance[0] * scale, radiance[1] * scale, radiance[2] * scale)
-    for b in prange(batches):
-        t = numba.get_thread_id()
-        state = np.uint64(seed * 1_000_003 + b + 7_777_777)
-        for _ in range(BATCH):
-            state, u = _uniform(state)
-            state, side = _uniform(state)
-            sign = 1.0 if side < 0.5 else -1.0
-            state, a = _uniform(state)
-            state, c = _uniform(state)
-            if u * total < top:
-                face, nxv, nyv, nzv = 2, 0.0, 0.0, -1.0
-            elif u * total < top + sides_x:
-                face, nxv, nyv, nzv = 0, sign, 0.0, 0.0
-            else:
-                face, nxv, nyv, nzv = 1, 0.0, sign, 0.0
-            dx, dy, dz = _turn(nxv, nyv, nzv, math.sqrt(a), 2.0 * math.pi * c)
-            if dz > 0.0:        # a side's upward half: its mirror image, downward, has the same density
-                dz = -dz
-            state, u = _uniform(state)
-            state, v = _uniform(state)
-            x, y, z = _entry(grid, dx, dy, dz, face, u, v)
-            state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[t], ground[t], flux[t])
+    for lane in prange(LANES):
+        for b in range(lane, batches, LANES):
+            state = np.uint64(seed * 1_000_003 + b + 7_777_777)
+            for _ in range(BATCH):
+                state, u = _uniform(state)
+                state, side = _uniform(state)
+                sign = 1.0 if side < 0.5 else -1.0
+                state, a = _uniform(state)
+                state, c = _uniform(state)
+                if u * total < top:
+                    face, nxv, nyv, nzv = 2, 0.0, 0.0, -1.0
+                elif u * total < top + sides_x:
+                    face, nxv, nyv, nzv = 0, sign, 0.0, 0.0
+                else:
+                    face, nxv, nyv, nzv = 1, 0.0, sign, 0.0
+                dx, dy, dz = _turn(nxv, nyv, nzv, math.sqrt(a), 2.0 * math.pi * c)
+                if dz > 0.0:        # a side's upward half: its mirror image, downward, has the same density
+                    dz = -dz
+                state, u = _uniform(state)
+                state, v = _uniform(state)
+                x, y, z = _entry(grid, dx, dy, dz, face, u, v)
+                state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[lane], ground[lane], flux[lane])
 
 
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
@@ -383,10 +386,9 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
                      np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values)
-    threads = numba.get_num_threads()
-    tally = np.zeros((threads, nx, ny, nz, 3), np.float32)
-    ground = np.zeros((threads, nx, ny, 3), np.float32)
-    flux = np.zeros((threads, 2))
+    tally = np.zeros((LANES, nx, ny, nz, 3), np.float32)
+    ground = np.zeros((LANES, nx, ny, 3), np.float32)
+    flux = np.zeros((LANES, 2))
     # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least
     # each (the sky lights the ground under the clouds): the sun's crosses the box's projected area, the sky's
     # pi L times its faces' area (trace_sun, trace_sky).
