@@ -260,21 +260,37 @@ def test_exact_mie_without_miepython_says_what_to_choose(monkeypatch):
         phase.mie_table(n_theta=7, n_radii=3)                       # parameters no cached table has
 
 
-def test_a_bake_in_an_unsaved_file_goes_to_the_extensions_folder_not_the_working_folder(blender, empty_scene,
-                                                                                        tmp_path, monkeypatch):
+UNSAVED_BAKE = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+import bpy, dev
+dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
+assert not bpy.data.filepath
+s = bpy.context.scene.multigenre_sky
+s.x_range, s.y_range, s.z_range, s.voxel_size = (-800, 800), (-800, 800), (0, 2000), 50.0
+s.output_path = "//clouds/unsaved_test.vdb"
+bpy.ops.multigenre.add_genre(genre="stratus")
+assert bpy.ops.multigenre.bake() == {"FINISHED"}
+print("WRITTEN", bpy.path.abspath(s.volume_object.data.filepath))
+"""
+
+
+def test_a_bake_in_an_unsaved_file_goes_to_the_extensions_folder_not_the_working_folder(tmp_path):
+    # In a process of its own: a file that was never saved is what a fresh Blender has (replacing this
+    # session's file with read_homefile disturbed the Cycles renders of later tests).
     import os
-    monkeypatch.chdir(tmp_path)
-    blender.ops.wm.read_homefile(use_empty=True)                  # an earlier test may have saved its file
-    s = _setup(blender.context.scene, tmp_path)
-    s.output_path = "//clouds/unsaved_test.vdb"
-    blender.ops.multigenre.add_genre(genre="stratus")
-    assert not blender.data.filepath
-    assert blender.ops.multigenre.bake() == {"FINISHED"}
-    written = blender.path.abspath(s.volume_object.data.filepath)
-    user = os.path.realpath(os.environ["BLENDER_USER_RESOURCES"])
-    assert os.path.realpath(written).startswith(user) and written.endswith("unsaved_test.vdb"), written
-    assert not (tmp_path / "clouds").exists()                       # nothing in the working folder
-    os.remove(written)
+    import subprocess
+    import sys
+    user = tmp_path / "user"
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = subprocess.run([sys.executable, "-c", UNSAVED_BAKE, str(REPO)], cwd=work, capture_output=True,
+                          text=True, timeout=600, env={**os.environ, "BLENDER_USER_RESOURCES": str(user)})
+    assert proc.returncode == 0, proc.stderr
+    written = proc.stdout.split("WRITTEN ")[1].strip()
+    assert os.path.realpath(written).startswith(os.path.realpath(user)), written
+    assert written.endswith("unsaved_test.vdb") and os.path.exists(written)
+    assert not list(work.iterdir())                                 # nothing in the working folder
 
 
 def test_the_bake_operator_checks_its_output_before_baking(blender, empty_scene, tmp_path):
