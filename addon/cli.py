@@ -1,9 +1,8 @@
 """Command line: ``python -m addon SUBCOMMAND ...`` from the repository root."""
 import argparse
+import contextlib
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from .core import atomic, sequence
 from .core import bake as bake_mod
@@ -58,29 +57,81 @@ def _bake(args):
 
 
 def _render(args):
-    from .core.render import from_sky, image, renderer
+    from . import frames as frames_mod
+    from .core.render import from_sky
     sky = sky_mod.load(args.sky)
-    frames = _frames(args, sky)
-    paths = [atomic.check_writable(sequence.frame_path(args.output, f, len(frames))) for f in frames]
+    job = frames_mod.FrameJob(args.sky.resolve(), str(args.output.absolute()), tuple(_frames(args, sky)),
+                              args.width, args.height, args.mode, args.quality, args.scattering, args.procedural,
+                              overwrite=args.overwrite or args.frames is None)
+    frames_mod.check_outputs(job)
     from_sky.check_memory(sky)
-    settings = from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering)
-    settings.procedural = args.procedural
-    skies = [(f, sky.at_frame(f)) for f in frames]
-    for (frame, sky_f, baked), path in zip(sequence.baked_frames(skies), paths):
-        scene = from_sky.scene(sky_f, baked=baked, procedural=args.procedural)
-        for w in (w for v in scene.volumes for w in v.warnings):
-            print(f"warning: {w}", file=sys.stderr)
-        progress = _Progress(sys.stderr, f"rendering frame {frame}") if not args.quiet else None
-        out = renderer.render(scene, settings, args.width, args.height,
-                              progress=(lambda f: progress(f, "")) if progress else None)
-        if progress:
-            progress.close()
-        if not (np.isfinite(out.rgb).all()):
-            raise ValueError("the render produced non-finite values")
-        path = image.write(out, path, exposure_ev=sky.render.exposure_ev, irradiance=sky.sun.irradiance)
-        print(f"wrote {path}: {args.width}x{args.height}, {settings.mode} mode, {settings.scattering} scattering, "
-              f"{settings.quality} quality, "
-              f"{out.stats['seconds']:.2f} s", file=sys.stderr)
+    from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering).check()
+    if args.cluster is not None or args.scheduler is not None:
+        return _render_on_cluster(args, job)
+    stamp = job.stamp()
+    records = frames_mod.render_chunk(job, list(job.frames), stamp, on_frame=lambda r: _report(r, args, sky),
+                                      progress=None if args.quiet else _FrameProgress())
+    failed = [r for r in records if r.status == "failed"]
+    if len(job.frames) == 1 and failed:
+        raise ValueError(failed[0].error)
+    return _failures(failed, len(records))
+
+
+class _FrameProgress:
+    def __init__(self):
+        self.line = _Progress(sys.stderr)
+
+    def __call__(self, frame, fraction):
+        self.line.verb = f"rendering frame {frame}"
+        self.line(fraction, "")
+
+
+def _report(record, args, sky):
+    """One frame's line on stderr: written, kept (up to date) or failed (a range's; a single frame's error is
+    the command's)."""
+    if not args.quiet and record.status != "up to date":
+        sys.stderr.write("\n")
+    for w in record.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if record.status == "rendered":
+        print(f"wrote {record.path}: {args.width}x{args.height}, {args.mode or sky.render.mode} mode, "
+              f"{args.scattering or sky.render.scattering} scattering, {args.quality or sky.render.quality} quality, "
+              f"{record.seconds:.2f} s", file=sys.stderr)
+    elif record.status == "up to date":
+        print(f"kept {record.path}: up to date (same sky, files, settings and program; --overwrite renders it "
+              f"again)", file=sys.stderr)
+    elif args.frames is not None:
+        print(f"error: frame {record.frame}: {record.error}", file=sys.stderr)
+
+
+def _failures(failed, total):
+    from . import frames as frames_mod
+    if not failed:
+        return 0
+    ranges = frames_mod.frame_ranges([r.frame for r in failed])
+    print(f"error: {len(failed)} of {total} frames failed: {ranges}", file=sys.stderr)
+    return 1
+
+
+def _render_on_cluster(args, job):
+    from distributed import Client
+
+    from . import farm
+    from . import frames as frames_mod
+    with contextlib.ExitStack() as stack:
+        if args.scheduler is not None:
+            address = args.scheduler
+        else:
+            address = stack.enter_context(farm.local_cluster(args.cluster or farm.cores()))
+        client = stack.enter_context(Client(address, timeout=30))
+        summary = farm.run(job, client, chunk_size=args.chunk, stream=None if args.quiet else sys.stderr)
+    for frame, error in sorted(summary.failed.items()):
+        print(f"error: frame {frame}: {error}", file=sys.stderr)
+    print(summary.line(), file=sys.stderr)
+    if summary.failed:
+        print(f"error: {len(summary.failed)} of {len(job.frames)} frames failed twice: "
+              f"{frames_mod.frame_ranges(list(summary.failed))}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -89,6 +140,15 @@ def _positive_int(text):
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
+
+
+def _cluster_workers(text):
+    """``local`` (one worker per core) or ``local:N``."""
+    name, _, count = text.partition(":")
+    if name != "local":
+        raise argparse.ArgumentTypeError(f"use local or local:N (N workers), got {text!r}; for an existing "
+                                         f"cluster give --scheduler tcp://HOST:8786")
+    return _positive_int(count) if count else 0
 
 
 def parser():
@@ -123,6 +183,17 @@ def parser():
     r.add_argument("--procedural", action="store_true",
                    help="evaluate the clouds from the model at every sample instead of the baked grids (a "
                         "reference for small images: 15 to 20 times slower than the grid reference)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="with --frames: render every frame, also those whose image is up to date (by default an "
+                        "image made from the same sky, files, settings and program is kept)")
+    farm = r.add_mutually_exclusive_group()
+    farm.add_argument("--cluster", type=_cluster_workers, nargs="?", const=0, metavar="local[:N]",
+                      help="render the frames on a local Dask cluster of N worker processes (default: one per "
+                           "core)")
+    farm.add_argument("--scheduler", metavar="ADDRESS",
+                      help="render the frames on an existing Dask cluster (for example tcp://HOST:8786)")
+    r.add_argument("--chunk", type=_positive_int, metavar="N",
+                   help="with --cluster or --scheduler: frames per task (default: two tasks per Dask thread)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     r.set_defaults(run=_render)
     return p

@@ -27,7 +27,7 @@ def cache_root() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "multigenre_clouds"
 
 
-def _sources_digest() -> str:
+def sources_digest() -> str:
     h = hashlib.sha256()
     for path in sorted(Path(__file__).parent.rglob("*.py")):
         h.update(path.read_bytes())
@@ -38,7 +38,7 @@ def _kernel_cache() -> Path:
     """This version's kernel cache; the folders of other versions of the same package are removed once unused
     for an hour (a process of another version may still be compiling into its own)."""
     prefix = "numba-" + __name__.replace(".", "_") + "-"
-    folder = cache_root() / (prefix + _sources_digest())
+    folder = cache_root() / (prefix + sources_digest())
     if cache_root().is_dir():
         for old in cache_root().glob(prefix + "*"):
             if (old != folder and old.is_dir() and len(old.name) == len(folder.name)

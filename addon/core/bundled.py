@@ -30,3 +30,10 @@ def openvdb() -> ModuleType:
 
 def openimageio() -> ModuleType:
     return _import_bundled("OpenImageIO")
+
+
+def load_blender_libraries() -> None:
+    """Load Blender's libraries before numba starts its threads (the first parallel kernel or set_num_threads):
+    numba then finds Blender's TBB and runs its parallel loops on it, as inside Blender.  A process that starts
+    them first gets numba's OpenMP layer, about 30 % slower on the bake and render here (the same results)."""
+    openimageio()

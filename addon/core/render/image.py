@@ -20,8 +20,10 @@ def view_transform(rgb: np.ndarray, exposure_ev: float = 0.0, irradiance: float 
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
-def write(output: RenderOutput, path: Path | str, exposure_ev: float = 0.0, irradiance: float = 1.0) -> Path:
-    """Write a RenderOutput: ``.exr`` keeps linear radiance plus the passes; ``.png`` applies the view transform."""
+def write(output: RenderOutput, path: Path | str, exposure_ev: float = 0.0, irradiance: float = 1.0,
+          attributes: dict | None = None) -> Path:
+    """Write a RenderOutput: ``.exr`` keeps linear radiance plus the passes; ``.png`` applies the view transform.
+    ``attributes`` (name: text) go into the file's metadata."""
     oiio = bundled.openimageio()
     path = Path(path)
     rgb = output.rgb[::-1]                               # image files store the top row first
@@ -38,6 +40,8 @@ def write(output: RenderOutput, path: Path | str, exposure_ev: float = 0.0, irra
         spec = oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, "uint8")
     else:
         raise ValueError(f"output must end in .exr or .png, got {path.name}")
+    for name, text in (attributes or {}).items():
+        spec.attribute(name, str(text))
     if not np.isfinite(pixels).all():
         raise ValueError(f"cannot write {path}: the image holds values that are not finite in {pixels.dtype} "
                          f"(is the sun's irradiance or the exposure far too large?)")
