@@ -193,7 +193,7 @@ def parser():
     farm.add_argument("--scheduler", metavar="ADDRESS",
                       help="render the frames on an existing Dask cluster (for example tcp://HOST:8786)")
     r.add_argument("--chunk", type=_positive_int, metavar="N",
-                   help="with --cluster or --scheduler: frames per task (default: two tasks per Dask thread)")
+                   help="with --cluster or --scheduler: frames per task (default: one task per Dask thread)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     r.set_defaults(run=_render)
     return p

@@ -57,8 +57,9 @@ class Summary:
 
 
 def default_chunk_size(frame_count: int, slots: int) -> int:
-    """Two chunks per Dask thread: long enough runs to reuse bakes, short enough to balance the load."""
-    return max(1, math.ceil(frame_count / (2 * max(1, slots))))
+    """One chunk per Dask thread: the longest runs, so the most genre bakes reused.  (On the cold front, which
+    reuses none, chunks of 1, 7 and 13 frames differed by less than the run-to-run noise: benchmarks/farm.py.)"""
+    return max(1, math.ceil(frame_count / max(1, slots)))
 
 
 def cores() -> int:

@@ -115,8 +115,9 @@ def main() -> None:
     runs = []
     try:
         frames.render_chunk(_job(work / "warm", args), [sequence.parse_frames(args.frames)[0]], "warm-up")
-        plan = [("serial", None, None), ("cluster", 1, None), ("cluster", 2, None), ("cluster", 2, 1),
-                ("cluster", 2, math.ceil(len(sequence.parse_frames(args.frames)) / 2))]
+        two_per_worker = math.ceil(len(sequence.parse_frames(args.frames)) / 4)
+        plan = [("serial", None, None), ("cluster", 1, None), ("cluster", 2, None), ("cluster", 2, two_per_worker),
+                ("cluster", 2, 1)]
         for n, (kind, workers, chunk) in enumerate(plan):
             folder = work / f"run{n}"
             run = run_serial(folder, args) if kind == "serial" else run_cluster(folder, args, workers, chunk)

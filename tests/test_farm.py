@@ -204,7 +204,7 @@ def test_frame_lists_are_cut_into_runs():
     assert frames.chunks([1, 2, 3, 4, 5, 8, 9], 2) == [[1, 2], [3, 4], [5], [8, 9]]
     assert frames.frame_ranges([9, 1, 2, 3, 7]) == "1-3, 7, 9"
     from addon import farm
-    assert farm.default_chunk_size(25, 2) == 7 and farm.default_chunk_size(3, 8) == 1
+    assert farm.default_chunk_size(25, 2) == 13 and farm.default_chunk_size(3, 8) == 1
 
 
 def test_cluster_options_are_checked(front, tmp_path):

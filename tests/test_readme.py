@@ -1,0 +1,42 @@
+"""The README's scripting snippet, run as it stands in a fresh Blender process."""
+import os
+import re
+import subprocess
+import sys
+
+from conftest import REPO
+
+PREAMBLE = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+import bpy, dev
+dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])   # the "dev" repository
+"""
+REPORT = """
+from addon.core import bundled
+inp = bundled.openimageio().ImageInput.open("out/sky.png")
+pixels = inp.read_image("float")
+x, y, z = scene.camera.matrix_world.translation
+print("REPORT", x, y, z, scene.camera.data.lens, scene.render.engine, pixels.shape[1], pixels.shape[0],
+      float(pixels.mean()))
+"""
+
+
+def _snippet(section):
+    text = (REPO / "README.md").read_text()
+    body = text.split(f"## {section}\n", 1)[1]
+    return re.search(r"```python\n(.*?)```", body, re.S).group(1)
+
+
+def test_the_scripting_snippet_renders_the_sky_files_scene(tmp_path):
+    code = _snippet("Scripting inside Blender").replace("bl_ext.<repo>.", "bl_ext.dev.")
+    (tmp_path / "examples").symlink_to(REPO / "examples")     # the snippet's paths are the repository's
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "user")}
+    proc = subprocess.run([sys.executable, "-c", PREAMBLE + code + REPORT, str(REPO)], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    *camera, lens, engine, width, height, mean = proc.stdout.split("REPORT ")[1].split()
+    assert [round(float(v)) for v in camera] == [0, -9000, 300] and float(lens) == 24.0   # quickstart's [camera]
+    assert engine == "MULTIGENRE_SKY"                                        # not the startup file's EEVEE
+    assert (int(width), int(height)) == (320, 180)
+    assert 0.05 < float(mean) < 0.95                                         # a sky, neither black nor white
