@@ -1,12 +1,15 @@
 """Command line: ``python -m addon SUBCOMMAND ...`` from the repository root."""
 import argparse
 import contextlib
+import shutil
 import sys
 from pathlib import Path
 
 from .core import atomic, sequence
 from .core import bake as bake_mod
 from .core import sky as sky_mod
+
+PART_FOLDER = ".multigenre-parts"
 
 
 class _Progress:
@@ -60,9 +63,11 @@ def _render(args):
     from . import frames as frames_mod
     from .core.render import from_sky
     sky = sky_mod.load(args.sky)
-    job = frames_mod.FrameJob(args.sky.resolve(), str(args.output.absolute()), tuple(_frames(args, sky)),
+    output = args.output.absolute()
+    parts = str(output.parent / PART_FOLDER) if args.share_parts else None
+    job = frames_mod.FrameJob(args.sky.resolve(), str(output), tuple(_frames(args, sky)),
                               args.width, args.height, args.mode, args.quality, args.scattering, args.procedural,
-                              overwrite=args.overwrite or args.frames is None)
+                              overwrite=args.overwrite or args.frames is None, part_folder=parts)
     frames_mod.check_outputs(job)
     from_sky.check_memory(sky)
     from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering).check()
@@ -124,6 +129,8 @@ def _render_on_cluster(args, job):
         else:
             address = stack.enter_context(farm.local_cluster(args.cluster or farm.cores()))
         client = stack.enter_context(Client(address, timeout=30))
+        if job.part_folder:
+            stack.callback(shutil.rmtree, job.part_folder, True)
         summary = farm.run(job, client, chunk_size=args.chunk, stream=None if args.quiet else sys.stderr)
     for frame, error in sorted(summary.failed.items()):
         print(f"error: frame {frame}: {error}", file=sys.stderr)
@@ -194,6 +201,9 @@ def parser():
                       help="render the frames on an existing Dask cluster (for example tcp://HOST:8786)")
     r.add_argument("--chunk", type=_positive_int, metavar="N",
                    help="with --cluster or --scheduler: frames per task (default: one task per Dask thread)")
+    r.add_argument("--share-parts", action="store_true",
+                   help=f"with --cluster or --scheduler: keep each genre's baked part in {PART_FOLDER}/ beside the "
+                        f"outputs, so that a task reuses the parts other tasks baked (removed at the end)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     r.set_defaults(run=_render)
     return p
@@ -211,6 +221,10 @@ def main(argv=None):
         return 2
     if args.command == "render" and args.output.suffix.lower() not in (".exr", ".png"):
         print(f"error: --output must end in .exr or .png, got {args.output}", file=sys.stderr)
+        return 2
+    if args.command == "render" and (args.share_parts or args.chunk) and args.cluster is None \
+            and args.scheduler is None:
+        print("error: --share-parts and --chunk need --cluster or --scheduler", file=sys.stderr)
         return 2
     if args.frames is not None:
         try:

@@ -120,8 +120,8 @@ def run(job: FrameJob, client, chunk_size: int | None = None, stream=sys.stderr,
     stamp = job.stamp()
     todo = frames_mod.frames_to_render(job, stamp)
     summary = Summary(up_to_date=[f for f in job.frames if f not in todo])
-    slots = sum(w["nthreads"] for w in client.scheduler_info(n_workers=-1)["workers"].values())
-    summary.workers = len(client.scheduler_info(n_workers=-1)["workers"])
+    workers = client.scheduler_info(n_workers=-1)["workers"].values()
+    slots, summary.workers = sum(w["nthreads"] for w in workers), len(workers)
     run_id = uuid.uuid4().hex
     progress = _Progress(stream, len(todo), run_id)
     size = chunk_size or default_chunk_size(len(todo), slots)
@@ -134,7 +134,7 @@ def run(job: FrameJob, client, chunk_size: int | None = None, stream=sys.stderr,
         pending.add(future)
         return future
 
-    def collect(futures: dict, attempt: int) -> list[int]:
+    def collect(futures: dict) -> list[int]:
         """Wait for the tasks; returns the frames that have to be tried again."""
         again = []
         while futures:
@@ -159,9 +159,9 @@ def run(job: FrameJob, client, chunk_size: int | None = None, stream=sys.stderr,
         return again
 
     try:
-        again = collect({submit(c, 1): c for c in frames_mod.chunks(todo, size)}, 1)
+        again = collect({submit(c, 1): c for c in frames_mod.chunks(todo, size)})
         summary.retried = sorted(again)
-        collect({submit([f], 2): [f] for f in summary.retried}, 2)
+        collect({submit([f], 2): [f] for f in summary.retried})
     except KeyboardInterrupt:
         client.cancel(list(pending))
         raise

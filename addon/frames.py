@@ -39,6 +39,10 @@ class FrameJob:
     scattering: str = None
     procedural: bool = False
     overwrite: bool = False             # render frames that are up to date, too
+    part_folder: str = None             # a folder of genre parts shared by all workers (core.bake.PartFolder)
+
+    def bake_cache(self) -> bake_mod.BakeCache:
+        return bake_mod.PartFolder(self.part_folder) if self.part_folder else bake_mod.BakeCache()
 
     def path(self, frame: int) -> Path:
         return sequence.frame_path(self.pattern, frame, len(self.frames))
@@ -122,7 +126,7 @@ def render_chunk(job: FrameJob, frames: list[int], stamp: str, on_frame: Callabl
     sky = sky_mod.load(job.sky_path)
     settings = from_sky.settings(sky, mode=job.mode, quality=job.quality, scattering=job.scattering)
     settings.procedural = job.procedural
-    cache = bake_mod.BakeCache()
+    cache = job.bake_cache()
     records = []
     for frame in frames:
         path = job.path(frame)
@@ -135,7 +139,7 @@ def render_chunk(job: FrameJob, frames: list[int], stamp: str, on_frame: Callabl
             except (KeyboardInterrupt, SystemExit, bake_mod.BakeCancelled):
                 raise
             except Exception as exc:            # recorded: the other frames go on
-                cache = bake_mod.BakeCache()
+                cache = job.bake_cache()
                 record = FrameRecord(frame, str(path), "failed", error=_one_line(exc),
                                      details=traceback.format_exc())
             record.seconds = time.perf_counter() - t0

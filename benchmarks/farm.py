@@ -5,6 +5,8 @@
 Runs (each into a fresh output folder, so every frame is rendered):
   serial         one process, numba on every core, genre bakes reused from frame to frame
   N workers, c   a LocalCluster of N processes (numba threads = cores / N), chunks of c consecutive frames
+and the same on benchmarks/skies/calm_deck.toml (a calm deck, reused between frames), also with the genre parts
+shared between tasks through a folder (--share-parts).
 Then measures Dask's cost per task (empty tasks) and a worker's start, and simulates W workers from the measured
 per-frame times: each chunk pays one full bake, the task overhead, and runs on the first free worker.
 Prints the tables and writes benchmarks/results/farm.json and farm.png.
@@ -32,29 +34,35 @@ RESULTS = ROOT / "benchmarks" / "results"
 SKY = ROOT / "examples" / "cold_front" / "cold_front.toml"
 
 
-def _job(folder: Path, args) -> frames.FrameJob:
-    return frames.FrameJob(SKY, str(folder / "front_####.exr"), tuple(sequence.parse_frames(args.frames)),
-                           args.width, args.height, quality=args.quality)
+CALM_DECK = ROOT / "benchmarks" / "skies" / "calm_deck.toml"
 
 
-def run_serial(folder: Path, args) -> dict:
-    job = _job(folder, args)
+def _job(folder: Path, args, sky: Path = SKY, share_parts: bool = False) -> frames.FrameJob:
+    return frames.FrameJob(sky, str(folder / "frame_####.exr"), tuple(sequence.parse_frames(args.frames)),
+                           args.width, args.height, quality=args.quality,
+                           part_folder=str(folder / "parts") if share_parts else None)
+
+
+def run_serial(folder: Path, args, sky: Path = SKY) -> dict:
+    job = _job(folder, args, sky)
     t0 = time.perf_counter()
     records = frames.render_chunk(job, list(job.frames), job.stamp())
     return {"run": "serial", "workers": 0, "chunk": len(job.frames), "seconds": time.perf_counter() - t0,
             "records": [_row(r) for r in records]}
 
 
-def run_cluster(folder: Path, args, workers: int, chunk: int | None) -> dict:
+def run_cluster(folder: Path, args, workers: int, chunk: int | None, sky: Path = SKY,
+                share_parts: bool = False) -> dict:
     from distributed import Client
-    job = _job(folder, args)
+    job = _job(folder, args, sky, share_parts)
     records = []
     t0 = time.perf_counter()
     with farm.local_cluster(workers) as cluster, Client(cluster) as client:
         started = time.perf_counter() - t0
         summary = farm.run(job, client, chunk_size=chunk, stream=None, on_record=records.append)
     size = chunk or farm.default_chunk_size(len(job.frames), workers)
-    return {"run": f"{workers} workers", "workers": workers, "chunk": size, "seconds": time.perf_counter() - t0,
+    name = f"{workers} workers" + (", shared parts" if share_parts else "")
+    return {"run": name, "workers": workers, "chunk": size, "seconds": time.perf_counter() - t0,
             "cluster_start_s": started, "failed": len(summary.failed), "records": [_row(r) for r in records]}
 
 
@@ -123,6 +131,14 @@ def main() -> None:
             run = run_serial(folder, args) if kind == "serial" else run_cluster(folder, args, workers, chunk)
             runs.append(run)
             print(f"{run['run']:>10}  chunk {run['chunk']:3d}  {run['seconds']:7.1f} s", flush=True)
+        reuse = []
+        for n, (workers, chunk, share) in enumerate([(None, None, False), (2, None, False), (2, 1, False),
+                                                     (2, 1, True), (2, None, True)]):
+            folder = work / f"reuse{n}"
+            run = (run_serial(folder, args, CALM_DECK) if workers is None else
+                   run_cluster(folder, args, workers, chunk, CALM_DECK, share))
+            reuse.append(run)
+            print(f"{CALM_DECK.stem}: {run['run']:>22}  chunk {run['chunk']:3d}  {run['seconds']:7.1f} s", flush=True)
         overhead = task_overhead()
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -141,6 +157,12 @@ def main() -> None:
         reused_n = sum(r["reused"] for r in run["records"])
         print(f"{run['run']:>10} {run['chunk']:>6} {run['seconds']:8.1f} {run['seconds'] / len(rows):8.2f} "
               f"{serial['seconds'] / run['seconds']:9.2f} {reused_n:>13}")
+    print(f"\n{CALM_DECK.name} (a calm stratus deck under drifting cumulus), {len(rows)} frames:")
+    print(f"{'run':>24} {'chunk':>6} {'wall s':>8} {'speed-up':>9} {'bakes reused':>13}")
+    for run in reuse:
+        reused_n = sum(r["reused"] for r in run["records"])
+        print(f"{run['run']:>24} {run['chunk']:>6} {run['seconds']:8.1f} {reuse[0]['seconds'] / run['seconds']:9.2f} "
+              f"{reused_n:>13}")
     print(f"\nper frame: render {frame_s:.2f} s, full bake {model['full_bake_s']:.2f} s, reused bake "
           f"{model['reused_bake_s']:.2f} s; Dask: {overhead['task_s'] * 1e3:.2f} ms per task, cluster start "
           f"{overhead['cluster_start_s']:.1f} s, a worker's first frame +{overhead['worker_warm_up_s']:.1f} s")
@@ -164,7 +186,7 @@ def main() -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     report = {"machine": {"cores": cores, "arch": os.uname().machine}, "sky": str(SKY.relative_to(ROOT)),
               "frames": args.frames, "size": [args.width, args.height], "quality": args.quality,
-              "runs": runs, "model": model, "simulated": sims}
+              "runs": runs, "calm_deck_runs": reuse, "model": model, "simulated": sims}
     (RESULTS / "farm.json").write_text(json.dumps(report, indent=2))
     _plot(sims)
     print(f"\nwrote {RESULTS / 'farm.json'}, farm.png")

@@ -225,3 +225,34 @@ def test_the_shell_recipe_renders_runs_of_frames_from_any_folder(front, tmp_path
     assert all(frames.is_up_to_date(tmp_path / "out" / f"f_{f:04d}.exr", stamp, f) for f in (1, 2, 3))
     usage = subprocess.run(["sh", str(script), "front.toml"], capture_output=True, text=True)
     assert usage.returncode == 2 and "usage:" in usage.stderr
+
+
+def test_parts_shared_through_a_folder_are_reused_by_another_process(front, tmp_path):
+    from addon.core import bake
+    from addon.core import sky as sky_mod
+    sky = sky_mod.load(front)
+    first = bake.bake(sky.at_frame(1), cache=bake.PartFolder(tmp_path / "parts"))
+    assert first.stats["parts_reused"] == [] and len(list((tmp_path / "parts").glob("*.npz"))) == 2
+    other = bake.PartFolder(tmp_path / "parts")                # another worker: nothing in its memory
+    second = bake.bake(sky.at_frame(2), cache=other)
+    assert second.stats["parts_reused"] == ["stratus"]          # the calm deck; the cumulus moved
+    alone = bake.bake(sky.at_frame(2))
+    assert np.array_equal(second.sigma, alone.sigma) and np.array_equal(second.mu, alone.mu)
+    for f in (tmp_path / "parts").glob("*.npz"):
+        f.write_bytes(f.read_bytes()[:100])                     # not whole: baked again, not trusted
+    third = bake.bake(sky.at_frame(2), cache=bake.PartFolder(tmp_path / "parts"))
+    assert third.stats["parts_reused"] == [] and np.array_equal(third.sigma, alone.sigma)
+
+
+def test_shared_parts_on_a_cluster_give_the_same_images(front, tmp_path):
+    assert _render(front, tmp_path / "serial" / "f_####.exr", "--frames", "1-4").returncode == 0
+    shared = _render(front, tmp_path / "farm" / "f_####.exr", "--frames", "1-4", "--cluster", "local:2",
+                     "--chunk", "1", "--share-parts")
+    assert shared.returncode == 0, shared.stderr
+    assert "4 frames rendered" in shared.stderr and "0 genre bakes reused" not in shared.stderr
+    for f in range(1, 5):
+        assert np.array_equal(_pixels(tmp_path / "serial" / f"f_{f:04d}.exr")[0],
+                              _pixels(tmp_path / "farm" / f"f_{f:04d}.exr")[0])
+    assert not (tmp_path / "farm" / ".multigenre-parts").exists()     # removed at the end
+    alone = _render(front, tmp_path / "x_####.exr", "--frames", "1-2", "--share-parts")
+    assert alone.returncode == 2 and "need --cluster or --scheduler" in alone.stderr

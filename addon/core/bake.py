@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +29,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import atomic, cumulonimbus, layer, memory, model, terrain
 from . import coverage as coverage_mod
-from . import cumulonimbus, layer, memory, model, terrain
 from . import genres as genre_table
 from .grid import BRICK, of_domain
 
@@ -391,6 +392,43 @@ class BakeCache:
     def nbytes(self) -> int:
         return sum(p.sigma.nbytes + p.smu.nbytes for p in self.parts.values())
 
+    def get(self, key: str) -> _Part | None:
+        return self.parts.get(key)
+
+    def keep(self, parts: dict[str, _Part]) -> None:
+        """The parts of the bake just done, for the next one."""
+        self.parts = parts
+
+
+class PartFolder(BakeCache):
+    """A BakeCache that also keeps every part in a folder, by its hash, so that other processes (a farm's workers
+    on a shared file system) reuse parts they did not bake.  Files are written whole or not at all."""
+
+    def __init__(self, folder: Path | str) -> None:
+        super().__init__()
+        self.folder = Path(folder)
+
+    def get(self, key: str) -> _Part | None:
+        part = super().get(key)
+        path = self.folder / f"{key}.npz"
+        if part is None and path.is_file():
+            try:
+                with np.load(path) as f:
+                    part = _Part(f["origins"], f["sigma"], f["smu"])
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+                return None             # a file that is not whole (copied half-way, a full disk): bake again
+        return part
+
+    def keep(self, parts: dict[str, _Part]) -> None:
+        super().keep(parts)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        for key, part in parts.items():
+            path = self.folder / f"{key}.npz"
+            if not path.exists():
+                atomic.replace(path, lambda tmp, part=part: np.savez(tmp, origins=part.origins, sigma=part.sigma,
+                                                                     smu=part.smu),
+                               lambda tmp: np.load(tmp).close())
+
 
 def _digest(*arrays_and_values) -> str:
     h = hashlib.sha256()
@@ -490,8 +528,8 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
     p = dense_plan(sky) if dense else plan(sky)
     _check_budget(sky, p.memory_bytes)
     units = _units(p, dense, keyed=cache is not None)
-    known = cache.parts if cache is not None else {}
-    todo = [u for u in units if u.key not in known]
+    known = {u.key: cache.get(u.key) for u in units} if cache is not None else {}
+    todo = [u for u in units if known.get(u.key) is None]
     total = max(1, sum(len(u.origins) for u in todo))
     done = 0
     parts = []
@@ -504,7 +542,7 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
     if should_cancel is not None and should_cancel():
         raise BakeCancelled("bake cancelled")
     if cache is not None:
-        cache.parts = {u.key: part for u, part in zip(units, parts)}
+        cache.keep({u.key: part for u, part in zip(units, parts)})
     origins, sigma, mu = _merge(parts, p.shape)
     _finish_mu(sigma, mu)
     if progress is not None:
