@@ -41,12 +41,15 @@ def setup_render(scene, width, height, samples, camera=None, target=None, engine
     Cycles with a blue world, or the add-on's own engine (its sky is the atmosphere itself)."""
     settings = scene.multigenre_sky
     (x0, x1), (y0, y1), (z0, z1) = settings.x_range, settings.y_range, settings.z_range
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun = bpy.data.objects.get("Multigenre Sun")     # Load Sky File's, if it ran: a second sun would add light
+    if sun is None:
+        sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+        scene.collection.objects.link(sun)
     sun.data.energy = 4.0
     sun.data.angle = math.radians(0.53)
     toward_sun = sun_vector(settings.sun_elevation, settings.sun_azimuth)
+    sun.rotation_mode = "XYZ"
     sun.rotation_euler = (-toward_sun).to_track_quat("-Z", "Y").to_euler()
-    scene.collection.objects.link(sun)
 
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     cam.data.lens = 24.0
