@@ -103,7 +103,8 @@ def local_cluster(workers: int):
     from distributed import LocalCluster
     folder = tempfile.mkdtemp(prefix="multigenre-dask-")
     try:
-        with dask.config.set(WORKER_CONFIG), LocalCluster(
+        # The scheduler and the nannies keep their lock files in the temporary folder unless told otherwise.
+        with dask.config.set({**WORKER_CONFIG, "temporary-directory": folder}), LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                 local_directory=folder, silence_logs=logging.ERROR) as cluster:
             yield cluster

@@ -281,16 +281,17 @@ def test_a_bake_in_an_unsaved_file_goes_to_the_extensions_folder_not_the_working
     import os
     import subprocess
     import sys
-    user = tmp_path / "user"
+    user = os.environ["BLENDER_USER_RESOURCES"]       # the session's: the kernel cache knows its paths
     work = tmp_path / "work"
     work.mkdir()
     proc = subprocess.run([sys.executable, "-c", UNSAVED_BAKE, str(REPO)], cwd=work, capture_output=True,
-                          text=True, timeout=600, env={**os.environ, "BLENDER_USER_RESOURCES": str(user)})
+                          text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     written = proc.stdout.split("WRITTEN ")[1].strip()
     assert os.path.realpath(written).startswith(os.path.realpath(user)), written
     assert written.endswith("unsaved_test.vdb") and os.path.exists(written)
     assert not list(work.iterdir())                                 # nothing in the working folder
+    os.remove(written)
 
 
 def test_the_bake_operator_checks_its_output_before_baking(blender, empty_scene, tmp_path):

@@ -3,6 +3,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 from conftest import REPO
 
@@ -31,8 +32,9 @@ def _snippet(section):
 def test_the_scripting_snippet_renders_the_sky_files_scene(tmp_path):
     code = _snippet("Scripting inside Blender").replace("bl_ext.<repo>.", "bl_ext.dev.")
     (tmp_path / "examples").symlink_to(REPO / "examples")     # the snippet's paths are the repository's
-    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "user")}
-    proc = subprocess.run([sys.executable, "-c", PREAMBLE + code + REPORT, str(REPO)], cwd=tmp_path, env=env,
+    # The session's Blender user folder: the extension's files keep their paths, so numba's kernel cache (keyed
+    # by source path) is used instead of a compile (70 s).
+    proc = subprocess.run([sys.executable, "-c", PREAMBLE + code + REPORT, str(REPO)], cwd=tmp_path,
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     *camera, lens, engine, width, height, mean = proc.stdout.split("REPORT ")[1].split()
@@ -40,3 +42,6 @@ def test_the_scripting_snippet_renders_the_sky_files_scene(tmp_path):
     assert engine == "MULTIGENRE_SKY"                                        # not the startup file's EEVEE
     assert (int(width), int(height)) == (320, 180)
     assert 0.05 < float(mean) < 0.95                                         # a sky, neither black nor white
+    for vdb in Path(os.environ["BLENDER_USER_RESOURCES"]).rglob("sky.vdb"):
+        if "unsaved_bakes" in vdb.parts:
+            vdb.unlink()                                 # the snippet's bake, in the unsaved file's folder
