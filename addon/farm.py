@@ -2,7 +2,7 @@
 
 The frames that are not up to date are cut into contiguous chunks; a chunk is one Dask task that renders its
 frames in order, so each genre's bake is reused from frame to frame as in a serial run.  Every image is written
-atomically with the job's stamp (see ``core.render.frames``), so a chunk that Dask re-runs after its worker died
+atomically with the job's stamp (see ``addon/frames.py``), so a chunk that Dask re-runs after its worker died
 skips the frames that worker finished.  Frames that fail are tried once more, each as a task of its own; a frame
 that fails twice is reported with its error, after every other frame is done.
 
