@@ -12,7 +12,9 @@ from .core import sky as sky_mod
 PART_FOLDER = ".multigenre-parts"
 
 
-class _Progress:
+class ProgressLine:
+    """One progress line on a terminal stream, rewritten in place."""
+
     def __init__(self, stream, verb="baking"):
         self.stream, self.verb = stream, verb
 
@@ -42,8 +44,11 @@ def _bake(args):
         raise ValueError(f"{args.sky}: nothing to bake: the sky has no [genres.NAME] table")
     if args.memory_budget is not None:
         sky.memory_budget_gb = args.memory_budget
+    e = sky.export
+    sky.export = sky_mod.Export(density_max=e.density_max if args.density_max is None else args.density_max,
+                                units=args.units or e.units, velocity=e.velocity or args.velocity)
     frames = _frames(args, sky)
-    progress = _Progress(sys.stderr) if not args.quiet else None
+    progress = ProgressLine(sys.stderr) if not args.quiet else None
 
     def report(frame, path, result):
         if progress:
@@ -84,7 +89,7 @@ def _render(args):
 
 class _FrameProgress:
     def __init__(self):
-        self.line = _Progress(sys.stderr)
+        self.line = ProgressLine(sys.stderr)
 
     def __call__(self, frame, fraction):
         self.line.verb = f"rendering frame {frame}"
@@ -158,9 +163,10 @@ def _cluster_workers(text):
     return _positive_int(count) if count else 0
 
 
-def parser():
-    p = argparse.ArgumentParser(prog="python -m addon",
-                                description="Multigenre Clouds: bake and render procedural skies.")
+def parser(prog="python -m addon"):
+    from . import version
+    p = argparse.ArgumentParser(prog=prog, description="Multigenre Clouds: bake and render procedural skies.")
+    p.add_argument("--version", action="version", version=f"Multigenre Clouds {version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     b = sub.add_parser("bake", help="bake a sky file to an OpenVDB file (grids density = sigma in 1/m, and mu)",
                        description="Bake a sky file (TOML) to an OpenVDB file with grids 'density' (sigma, 1/m) "
@@ -171,6 +177,13 @@ def parser():
                    help="bake frames A to B of the sky's animation; put #### in the output name for the number")
     b.add_argument("--memory-budget", type=float, metavar="GIB",
                    help="refuse bakes estimated above this many GiB (default: the sky file's, else 8)")
+    b.add_argument("--density-max", type=float, metavar="D",
+                   help="for other tools: scale the density so that its largest value is D (the metadata's "
+                        "density_scale records it); default: the sky file's [export], else sigma in 1/m")
+    b.add_argument("--units", choices=("m", "cm"), help="for other tools: lengths (and density per length) in "
+                                                         "metres or centimetres (default: the sky file's, else m)")
+    b.add_argument("--velocity", action="store_true",
+                   help="add a 'velocity' vector grid: the winds carrying the clouds, for motion blur")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     b.set_defaults(run=_bake)
     r = sub.add_parser("render", help="render a sky file with the single-scattering sky-and-cloud renderer",
@@ -209,10 +222,13 @@ def parser():
     return p
 
 
-def main(argv=None):
+def main(argv=None, prog="python -m addon"):
     atomic.terminate_cleanly()
-    p = parser()
-    args = p.parse_args(argv)
+    p = parser(prog)
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as exc:               # --help, --version and usage errors: their exit status
+        return exc.code if isinstance(exc.code, int) else 2
     if args.command is None:
         p.print_help(sys.stderr)
         return 2
@@ -235,6 +251,9 @@ def main(argv=None):
             return 2
     if args.command == "bake" and args.memory_budget is not None and not args.memory_budget > 0:
         print(f"error: --memory-budget must be above 0, got {args.memory_budget}", file=sys.stderr)
+        return 2
+    if args.command == "bake" and args.density_max is not None and not args.density_max >= 0:
+        print(f"error: --density-max must be 0 or above, got {args.density_max}", file=sys.stderr)
         return 2
     try:
         return args.run(args)

@@ -108,3 +108,46 @@ def test_file_errors_name_the_file(tmp_path):
 def test_bad_camera_and_render_settings(data, field, hint):
     message = _error(data)
     assert message.startswith(field) and hint in message
+
+
+def test_solar_position_matches_the_nrel_spa_example():
+    # Reda & Andreas, Solar Position Algorithm (NREL/TP-560-34302, 2008), table A5.1: Golden, Colorado,
+    # 2003-10-17 12:30:30 at UTC-7: topocentric zenith 50.11162° with refraction (about 0.016° there, which
+    # this algorithm leaves out), azimuth 194.34024°.
+    import datetime
+
+    from addon.core import solar_position
+    place = solar_position.Place(39.742476, -105.1786, datetime.date(2003, 10, 17), -7.0)
+    elevation, azimuth = solar_position.sun_direction(place, 12.5 + 30 / 3600)
+    assert 90.0 - elevation == pytest.approx(50.11162 + 0.016, abs=0.01)
+    assert azimuth == pytest.approx(194.34024, abs=0.01)
+    # On the equator at an equinox the sun passes near the zenith at solar noon and rises due east.
+    equator = solar_position.Place(0.0, 0.0, datetime.date(2026, 3, 20), 0.0)
+    assert max(solar_position.sun_direction(equator, 12.0 + m / 60)[0] for m in range(-20, 21)) > 89.0
+    rising = solar_position.sun_direction(equator, 6.1)
+    assert abs(rising[0]) < 2.0 and rising[1] == pytest.approx(90.0, abs=2.0)
+
+
+def test_a_sky_files_place_and_date_move_the_sun_with_the_hours(tmp_path):
+    import datetime
+    path = tmp_path / "day.toml"
+    path.write_text('[animation]\nframe_start = 1\nframe_end = 13\nstart_hour = 6.0\nhours_per_frame = 1.0\n'
+                    '[sun]\nlatitude_deg = 48.85\nlongitude_deg = 2.35\ndate = 2026-06-21\nutc_offset_h = 2.0\n'
+                    '[genres.stratus]\ncoverage = 0.5\n')
+    day = sky.load(path)
+    assert day.sun.place.date == datetime.date(2026, 6, 21)
+    morning, noon, evening = (day.at_frame(f).current_sun for f in (1, 8, 13))
+    assert morning.elevation_deg < 5.0 < 60.0 < noon.elevation_deg                   # 06:00 and 13:00 in Paris
+    assert morning.azimuth_deg < 90.0 < noon.azimuth_deg < 240.0 < evening.azimuth_deg  # east, south, west
+    assert evening.elevation_deg > 0.0 and morning.irradiance == day.sun.irradiance
+    # The date as a string works too; angles and a place together, or a place without a date, are refused.
+    path.write_text('[sun]\nlatitude_deg = 48.85\nlongitude_deg = 2.35\ndate = "2026-06-21"\n')
+    assert sky.load(path).sun.place.date == datetime.date(2026, 6, 21)
+    for bad, message in (('elevation_deg = 30.0\nlatitude_deg = 1.0\nlongitude_deg = 1.0\ndate = 2026-01-01\n',
+                          "not both"),
+                         ('latitude_deg = 1.0\nlongitude_deg = 1.0\n', "sun.date: required"),
+                         ('latitude_deg = 1.0\nlongitude_deg = 1.0\ndate = "June"\n', "must be a date"),
+                         ('latitude_deg = 91.0\nlongitude_deg = 1.0\ndate = 2026-01-01\n', "sun.latitude_deg")):
+        path.write_text("[sun]\n" + bad)
+        with pytest.raises(sky.SkyFileError, match=message):
+            sky.load(path)

@@ -1,6 +1,7 @@
 """The VDB file: grids, world transform in metres, metadata, sparse leaves, atomic writes."""
 import numpy as np
 import pytest
+from conftest import SMALL_SKY
 
 from addon.core import bake, bundled, vdb
 
@@ -76,3 +77,43 @@ def test_written_files_follow_the_umask_not_the_temporary_file(result, tmp_path)
     os.umask(old)
     path = vdb.write(result, tmp_path / "shared.vdb")
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~old
+
+
+def test_an_export_for_other_tools_scales_density_and_lengths_and_adds_velocity(small_sky, tmp_path):
+    from addon.core import sky as sky_mod
+    from addon.core.render import volumes
+    small_sky.wind.velocity = (6.0, -2.0)
+    small_sky.layer("stratus").wind = (0.0, 10.0)          # its own wind, as an altitude band may have
+    plain = vdb.write(bake.bake(small_sky), tmp_path / "plain.vdb")
+    result = bake.bake(small_sky, velocity=True)
+    options = sky_mod.Export(density_max=1.0, units="cm", velocity=True)
+    path = vdb.write(result, tmp_path / "export.vdb", export=options)
+    ov = bundled.openvdb()
+    grids, meta = ov.readAll(str(path))
+    by_name = {g.name: g for g in grids}
+    assert set(by_name) == {"density", "mu", "velocity"}
+    assert by_name["density"].evalMinMax()[1] == pytest.approx(1.0, rel=1e-6)
+    assert meta["units"] == "cm" and meta["density_units"] == "normalised"
+    assert meta["density_scale"] == pytest.approx(1.0 / float(result.sigma.max()))
+    d = small_sky.domain
+    assert by_name["density"].transform.voxelSize()[0] == pytest.approx(100.0 * d.voxel_size)
+    assert by_name["density"].transform.indexToWorld((0, 0, 0)) == \
+        pytest.approx(tuple(100.0 * (o + d.voxel_size / 2) for o in d.origin))
+    # Velocity in cm/s: the cumulus' wind where only cumulus is, the stratus' where only stratus is.
+    velocity = np.zeros(result.shape + (3,), np.float32)
+    by_name["velocity"].copyToArray(velocity, ijk=(0, 0, 0))
+    cu, st = (bake.bake(sky_mod.from_dict({**SMALL_SKY, "genres": {k: SMALL_SKY["genres"][k]}})).dense()[0] > 0
+              for k in ("cumulus", "stratus"))
+    assert (cu & ~st).any() and (st & ~cu).any()
+    np.testing.assert_allclose(velocity[cu & ~st], np.broadcast_to([600.0, -200.0, 0.0], velocity[cu & ~st].shape),
+                               rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(velocity[st & ~cu], np.broadcast_to([0.0, 1000.0, 0.0], velocity[st & ~cu].shape),
+                               rtol=1e-5, atol=1e-3)
+    both = velocity[cu & st]
+    assert ((both[:, 0] > 0) & (both[:, 0] < 600.0)).all()                 # sigma-weighted between the two
+    # The add-on reads its export back in metres and 1/m, as the plain file.
+    a, b = volumes.from_vdb(plain), volumes.from_vdb(path)
+    np.testing.assert_allclose(b.sigma, a.sigma, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(b.index_to_world, a.index_to_world, rtol=1e-9, atol=1e-6)
+    with pytest.raises(ValueError, match="bake with velocity=True"):
+        vdb.write(bake.bake(small_sky), tmp_path / "nowind.vdb", export=options)

@@ -116,6 +116,7 @@ class BakeResult:
     params_hash: str
     stats: dict
     warnings: list
+    velocity: np.ndarray = None  # (M, 8, 8, 8, 3) float32 m/s, with bake(velocity=True): the winds, by sigma
 
     def dense(self) -> tuple[np.ndarray, np.ndarray]:
         """sigma and mu as dense (nx, ny, nz) arrays (small domains only: tests, previews)."""
@@ -441,8 +442,9 @@ def _digest(*arrays_and_values) -> str:
 class _Unit:
     """A part to evaluate: one layer genre, or all the cumulonimbus cells."""
 
-    def __init__(self, name: str, key: str | None, origins: np.ndarray, evaluate: Callable) -> None:
-        self.name, self.key, self.origins, self.evaluate = name, key, origins, evaluate
+    def __init__(self, name: str, key: str | None, origins: np.ndarray, evaluate: Callable,
+                 wind: tuple[float, float]) -> None:
+        self.name, self.key, self.origins, self.evaluate, self.wind = name, key, origins, evaluate, wind
 
 
 def _units(p: BakePlan, dense: bool, keyed: bool) -> list[_Unit]:
@@ -457,7 +459,7 @@ def _units(p: BakePlan, dense: bool, keyed: bool) -> list[_Unit]:
         def run(o: np.ndarray, sig: np.ndarray, smu: np.ndarray, genre: layer.LayerGenres = genre) -> None:
             layer.evaluate_bricks(o, np.ones((len(o), 1), bool), genre, p.zoff, grid, sig, smu, not dense)
         key = digest("layer", common, p.params[gi], p.offsets[gi], p.coverage[gi], p.shifts[gi])
-        units.append(_Unit(g.key, key, p.origins[p.masks[:, gi]], run))
+        units.append(_Unit(g.key, key, p.origins[p.masks[:, gi]], run, p.sky.wind_of(g)))
     if p.cells is not None:
         c = p.cells
         cells = c.record(p.sky.wind.upper_velocity)
@@ -469,7 +471,7 @@ def _units(p: BakePlan, dense: bool, keyed: bool) -> list[_Unit]:
             cumulonimbus.evaluate_bricks(o, cells, p.zoff, grid, sig, smu)
         key = digest("cumulonimbus", common, c.params, c.centres, c.offsets, c.boxes, c.shifts, c.coverage,
                      cells.upper_wind)
-        units.append(_Unit(",".join(g.key for g in c.layers), key, o, run))
+        units.append(_Unit(",".join(g.key for g in c.layers), key, o, run, p.sky.wind_of(c.layers[0])))
     return units
 
 
@@ -497,11 +499,14 @@ def _evaluate(unit: _Unit, chunk_bricks: int, done: int, total: int, progress: C
     return _Part(np.concatenate(keep_o), np.concatenate(keep_s), np.concatenate(keep_m)), done
 
 
-def _merge(parts: list[_Part], shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sum the parts brick by brick, in part order; bricks sorted by their position."""
+def _merge(parts: list[_Part], shape: tuple[int, int, int], winds: list | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Sum the parts brick by brick, in part order; bricks sorted by their position.  With ``winds`` (one per
+    part) also the velocity, each part's wind weighted by its sigma."""
     if not parts:
         empty = np.zeros((0, BRICK, BRICK, BRICK), np.float32)
-        return np.zeros((0, 3), np.int64), empty, empty.copy()
+        velocity = None if winds is None else np.zeros(empty.shape + (3,), np.float32)
+        return np.zeros((0, 3), np.int64), empty, empty.copy(), velocity
     nby, nbz = -(-shape[1] // BRICK), -(-shape[2] // BRICK)
     all_origins = np.concatenate([q.origins for q in parts])
     b = all_origins // BRICK
@@ -509,21 +514,28 @@ def _merge(parts: list[_Part], shape: tuple[int, int, int]) -> tuple[np.ndarray,
     unique, inverse = np.unique(ids, return_inverse=True)
     sigma = np.zeros((len(unique), BRICK, BRICK, BRICK), np.float32)
     smu = np.zeros_like(sigma)
+    velocity = None if winds is None else np.zeros(sigma.shape + (3,), np.float32)
     start = 0
-    for q in parts:
+    for n, q in enumerate(parts):
         rows = inverse[start:start + len(q.origins)]     # unique within a part, so += is safe
         sigma[rows] += q.sigma
         smu[rows] += q.smu
+        if velocity is not None:
+            for axis in range(2):
+                velocity[rows, ..., axis] += q.sigma * np.float32(winds[n][axis])
         start += len(q.origins)
+    if velocity is not None:
+        np.divide(velocity, sigma[..., None], out=velocity, where=sigma[..., None] > 0)
     origins = np.stack([unique // (nby * nbz), unique // nbz % nby, unique % nbz], axis=1).astype(np.int64) * BRICK
-    return origins, sigma, smu
+    return origins, sigma, smu, velocity
 
 
 def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | None = None, dense: bool = False,
-         chunk_bricks: int = 1024, cache: BakeCache | None = None) -> BakeResult:
+         chunk_bricks: int = 1024, cache: BakeCache | None = None, velocity: bool = False) -> BakeResult:
     """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
     ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off.
-    ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change."""
+    ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change.  ``velocity``
+    also returns the winds carrying the clouds (BakeResult.velocity)."""
     t0 = time.perf_counter()
     p = dense_plan(sky) if dense else plan(sky)
     _check_budget(sky, p.memory_bytes)
@@ -543,7 +555,7 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
         raise BakeCancelled("bake cancelled")
     if cache is not None:
         cache.keep({u.key: part for u, part in zip(units, parts)})
-    origins, sigma, mu = _merge(parts, p.shape)
+    origins, sigma, mu, wind = _merge(parts, p.shape, [u.wind for u in units] if velocity else None)
     _finish_mu(sigma, mu)
     if progress is not None:
         progress(1.0, f"{len(origins)} bricks")
@@ -554,7 +566,7 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
         "memory_estimate_bytes": p.memory_bytes,
         "parts_evaluated": [u.name for u in todo], "parts_reused": [u.name for u in units if u not in todo],
     }
-    return BakeResult(sky, p.shape, origins, sigma, mu, p.genres, params_hash(sky), stats, p.warnings)
+    return BakeResult(sky, p.shape, origins, sigma, mu, p.genres, params_hash(sky), stats, p.warnings, wind)
 
 
 def _finish_mu(sigma: np.ndarray, smu: np.ndarray) -> None:

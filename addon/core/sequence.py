@@ -59,7 +59,8 @@ def baked_frames(skies: list[tuple[float, Sky]], progress: Callable | None = Non
         def frame_progress(fraction: float, message: str, n: int = n, frame: float = frame) -> None:
             if progress is not None:
                 progress((n + fraction) / len(skies), f"frame {frame}: {message}")
-        yield frame, sky, bake_mod.bake(sky, progress=frame_progress, should_cancel=should_cancel, cache=cache)
+        yield frame, sky, bake_mod.bake(sky, progress=frame_progress, should_cancel=should_cancel, cache=cache,
+                                        velocity=sky.export.velocity)
 
 
 def bake_frames(sky: Sky, frames: list[int], pattern: str, progress: Callable | None = None,
@@ -76,9 +77,9 @@ def bake_skies(skies: list[tuple[float, Sky]], pattern: str, progress: Callable 
     seconds, parts evaluated and reused)."""
     paths = [vdb.check_output(frame_path(pattern, f, len(skies))) for f, _ in skies]
     records = []
-    for (frame, _, result), path in zip(baked_frames(skies, progress, should_cancel), paths):
+    for (frame, sky, result), path in zip(baked_frames(skies, progress, should_cancel), paths):
         t0 = time.perf_counter()
-        vdb.write(result, path)
+        vdb.write(result, path, export=sky.export)
         records.append({"frame": frame, "path": str(path),
                         "seconds": result.stats["seconds"] + time.perf_counter() - t0,
                         "evaluated": result.stats["parts_evaluated"], "reused": result.stats["parts_reused"],

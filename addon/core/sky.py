@@ -9,6 +9,7 @@ share.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from . import genres as genre_table
-from . import streams
+from . import solar_position, streams
 
 # The phase functions a sky file may name (render.phase implements them).
 PHASE_FUNCTIONS = ("isotropic", "henyey_greenstein", "two_lobe_hg", "cornette_shanks", "jendersie_deon", "mie",
@@ -114,6 +115,14 @@ class Sun:
     irradiance: float = 1.0         # W/m^2 at the top of the atmosphere, relative; Blender Sun strength
     color: tuple = (1.0, 1.0, 1.0)
     angular_radius: float = SUN_ANGULAR_RADIUS
+    place: solar_position.Place = None  # a place and date: the direction follows each frame's hour instead
+
+    def at_hour(self, clock_hour: float) -> Sun:
+        """This sun at a clock hour of the place's date: itself when it has no place."""
+        if self.place is None:
+            return self
+        elevation, azimuth = solar_position.sun_direction(self.place, clock_hour)
+        return dataclasses.replace(self, elevation_deg=elevation, azimuth_deg=azimuth)
 
     def direction(self) -> np.ndarray:
         """Unit vector towards the sun (x east, y north, z up)."""
@@ -126,6 +135,23 @@ class Sun:
         d = np.asarray(direction, float)
         d = d / np.linalg.norm(d)
         return cls(math.degrees(math.asin(max(-1.0, min(1.0, d[2])))), math.degrees(math.atan2(d[0], d[1])), **kw)
+
+
+UNITS = {"m": 1.0, "cm": 100.0}         # a VDB's length unit: its value per metre
+
+
+@dataclass(frozen=True)
+class Export:
+    """How a bake is written for other tools (the defaults write sigma in 1/m, in metres, without velocity)."""
+    density_max: float = 0.0    # > 0: density scaled so its largest value is this (tools that expect [0, 1])
+    units: str = "m"            # "m" or "cm": the grids' transform, and density per that length
+    velocity: bool = False      # a vector grid "velocity" (units per second): the winds carrying the clouds
+
+    def density_scale(self, sigma_max: float) -> float:
+        """File density per sigma in 1/m."""
+        if self.density_max > 0.0 and sigma_max > 0.0:
+            return self.density_max / sigma_max
+        return 1.0 / UNITS[self.units]
 
 
 @dataclass
@@ -280,6 +306,7 @@ class Sky:
     camera: Camera = field(default_factory=Camera)
     render: RenderSpec = field(default_factory=RenderSpec)
     volumes: list = field(default_factory=list)     # VolumeRef: existing .vdb files rendered with the sky
+    export: Export = field(default_factory=Export)  # how bakes are written for other tools
     source: Path = None             # the file it came from, if any
 
     @property
@@ -290,6 +317,11 @@ class Sky:
     def time_s(self) -> float:
         """Time of day at the current frame, in seconds after midnight."""
         return self.animation.hour(self.current_frame) * 3600.0
+
+    @property
+    def current_sun(self) -> Sun:
+        """The sun at the current frame (it moves with the hours when the sky file gives a place and date)."""
+        return self.sun.at_hour(self.animation.hour(self.current_frame))
 
     def at_frame(self, frame: float) -> Sky:
         """The same sky at another frame (a shallow copy: genres and maps are shared)."""
@@ -388,6 +420,18 @@ class _Table:
             raise SkyFileError(f"{self._name(key)}: must be one of {', '.join(repr(c) for c in choices)}, got {v!r}")
         return v
 
+    def date(self, key: str) -> datetime.date:
+        """A TOML date (2026-06-21) or the same as a string."""
+        v = self._get(key, None)
+        if isinstance(v, str):
+            try:
+                v = datetime.date.fromisoformat(v)
+            except ValueError:
+                pass
+        if type(v) is not datetime.date:
+            raise SkyFileError(f"{self._name(key)}: must be a date such as 2026-06-21, got {v!r}")
+        return v
+
     def file(self, key: str) -> Path:
         v = self.string(key, None) if self.has(key) else None
         if v is None:
@@ -447,6 +491,7 @@ def from_dict(data: dict[str, Any], base_dir: Path = Path(".")) -> Sky:
     bake = root.sub("bake")
     sky.memory_budget_gb = bake.number("memory_budget_gb", 8.0, 0.0, open_lo=True)
     bake.done()
+    sky.export = _export(root.sub("export"))
     sky.camera = _camera(root.sub("camera"))
     sky.render = _render(root.sub("render"))
     volumes = root._get("volumes", [])
@@ -533,8 +578,28 @@ def _sun(t: _Table) -> Sun:
         azimuth_deg=t.number("azimuth_deg", 135.0, -360.0, 360.0),
         irradiance=t.number("irradiance", 1.0, 0.0, 1.0e6),
     )
+    place_keys = ("latitude_deg", "longitude_deg", "date", "utc_offset_h")
+    if any(t.has(k) for k in place_keys):
+        if t.has("elevation_deg") or t.has("azimuth_deg"):
+            raise SkyFileError(f"{t.where}: give either elevation_deg and azimuth_deg or a place "
+                               "(latitude_deg, longitude_deg, date), not both")
+        for k in ("latitude_deg", "longitude_deg", "date"):
+            if not t.has(k):
+                raise SkyFileError(f"{t._name(k)}: required with a place (latitude_deg, longitude_deg, date)")
+        s.place = solar_position.Place(latitude_deg=t.number("latitude_deg", 0.0, -90.0, 90.0),
+                                       longitude_deg=t.number("longitude_deg", 0.0, -180.0, 180.0),
+                                       date=t.date("date"),
+                                       utc_offset_h=t.number("utc_offset_h", 0.0, -14.0, 14.0))
     t.done()
     return s
+
+
+def _export(t: _Table) -> Export:
+    e = Export(density_max=t.number("density_max", 0.0, 0.0, 1.0e6),
+               units=t.string("units", "m", tuple(UNITS)),
+               velocity=t.boolean("velocity", False))
+    t.done()
+    return e
 
 
 def _wind(t: _Table) -> Wind:

@@ -1,4 +1,8 @@
-"""Writing a bake to OpenVDB: grids ``density`` (sigma, 1/m) and ``mu``, world-space metres, atomic."""
+"""Writing a bake to OpenVDB: grids ``density`` (sigma, 1/m) and ``mu``, world-space metres, atomic.
+
+``Export`` options write for other tools instead: density scaled to a chosen maximum, lengths in centimetres,
+a ``velocity`` grid from the winds; the metadata says what was done (``units``, ``density_scale``), and the
+add-on's own reader undoes it (``render.volumes.from_vdb``)."""
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -10,6 +14,7 @@ import numpy as np
 
 from . import atomic, bundled
 from . import bake as bake_mod
+from .sky import UNITS, Export
 
 if TYPE_CHECKING:
     from .bake import BakeResult
@@ -19,11 +24,13 @@ if TYPE_CHECKING:
 GENERATOR = "Multigenre Clouds"
 
 
-def metadata(result: BakeResult) -> dict[str, float | str]:
+def metadata(result: BakeResult, export: Export = Export(), density_scale: float = 1.0) -> dict[str, float | str]:
     sky = result.sky
     return {
         "generator": GENERATOR,
-        "units": "m",
+        "units": export.units,
+        "density_scale": float(density_scale),
+        "density_units": "normalised" if export.density_max > 0.0 else f"1/{export.units}",
         "model_version": bake_mod.MODEL_VERSION,
         "seed": int(sky.seed),
         "time_s": float(sky.time_s),
@@ -35,18 +42,26 @@ def metadata(result: BakeResult) -> dict[str, float | str]:
     }
 
 
-def _grid(vdb: ModuleType, name: str, origins: np.ndarray, bricks: np.ndarray, sky: Sky) -> object:
-    grid = vdb.FloatGrid(0.0)
+def _grid(vdb: ModuleType, name: str, origins: np.ndarray, bricks: np.ndarray, sky: Sky, units: str = "m",
+          vector: bool = False) -> object:
+    grid = vdb.Vec3SGrid((0.0, 0.0, 0.0)) if vector else vdb.FloatGrid(0.0)
+    tolerance = (0.0, 0.0, 0.0) if vector else 0.0
     for (ox, oy, oz), brick in zip(origins, bricks):
-        grid.copyFromArray(brick, ijk=(int(ox), int(oy), int(oz)), tolerance=0.0)
-    grid.prune(0.0)
-    h = sky.domain.voxel_size
+        grid.copyFromArray(brick, ijk=(int(ox), int(oy), int(oz)), tolerance=tolerance)
+    grid.prune(tolerance)
+    scale = UNITS[units]
+    h = sky.domain.voxel_size * scale
     transform = vdb.createLinearTransform(voxelSize=h)
-    transform.postTranslate(tuple(float(o + 0.5 * h) for o in sky.domain.origin))
+    transform.postTranslate(tuple(float(o * scale + 0.5 * h) for o in sky.domain.origin))
     grid.transform = transform
     grid.name = name
-    grid.gridClass = vdb.GridClass.FOG_VOLUME
+    grid.gridClass = vdb.GridClass.UNKNOWN if vector else vdb.GridClass.FOG_VOLUME
+    if vector:                  # cell-centred, world-space velocity (transforms like a displacement)
+        grid.vectorType = vdb.VectorType.CONTRAVARIANT_RELATIVE
     return grid
+
+
+
 
 
 def check_output(path: Path | str) -> Path:
@@ -72,17 +87,26 @@ def check_output(path: Path | str) -> Path:
     return path
 
 
-def write(result: BakeResult, path: Path, _write: Callable | None = None) -> Path:
+def write(result: BakeResult, path: Path, _write: Callable | None = None, export: Export = Export()) -> Path:
     """Write ``result`` to ``path`` atomically (``atomic.replace``): the file is read back and its grids' active
     voxels counted before it replaces ``path``; on any failure an existing ``path`` is left as it was."""
     path = check_output(path)
+    if export.units not in UNITS:
+        raise ValueError(f"export units must be one of {', '.join(UNITS)}, got {export.units!r}")
     vdb = bundled.openvdb()
-    grids = [_grid(vdb, "density", result.origins, result.sigma, result.sky),
-             _grid(vdb, "mu", result.origins, result.mu, result.sky)]
+    sigma_max = float(result.sigma.max()) if result.sigma.size else 0.0
+    scale = export.density_scale(sigma_max)
+    grids = [_grid(vdb, "density", result.origins, result.sigma * np.float32(scale), result.sky, export.units),
+             _grid(vdb, "mu", result.origins, result.mu, result.sky, export.units)]
+    if export.velocity:
+        if result.velocity is None:
+            raise ValueError("a velocity grid needs the bake's winds: bake with velocity=True")
+        grids.append(_grid(vdb, "velocity", result.origins, result.velocity * np.float32(UNITS[export.units]),
+                           result.sky, export.units, vector=True))
     expected = {g.name: g.activeVoxelCount() for g in grids}
 
     def write_to(tmp: Path) -> None:
-        (_write or vdb.write)(str(tmp), grids=grids, metadata=metadata(result))
+        (_write or vdb.write)(str(tmp), grids=grids, metadata=metadata(result, export, scale))
 
     def check(tmp: Path) -> None:
         try:

@@ -46,7 +46,7 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
     for ref in sky.volumes:
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale,
                                    budget_gb=sky.memory_budget_gb))
-    return R.RenderScene(camera(sky), sky.sun, volumes, terrain(sky), model)
+    return R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model)
 
 
 def check_memory(sky: Sky) -> None:

@@ -14,6 +14,8 @@ from numba import njit
 
 from .. import bundled, memory
 from ..grid import BRICK
+from ..sky import UNITS
+from ..vdb import GENERATOR
 from .records import VOLUME_LAYOUT, Clouds
 
 if TYPE_CHECKING:
@@ -96,7 +98,7 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     if not Path(path).is_file():
         raise ValueError(f"{path}: no such VDB file")
     try:
-        grids, _ = vdb.readAll(str(path))
+        grids, meta = vdb.readAll(str(path))
     except Exception as exc:
         raise ValueError(f"{path}: not a readable VDB file (truncated or corrupted?): {exc}") from exc
     by_name = {g.name: g for g in grids}
@@ -134,6 +136,10 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
         e[axis] += 1.0
         m[:3, axis] = np.array(t.indexToWorld(tuple(e))) - o
     m[:3, 3] = o
+    # A file the add-on wrote for other tools (sky.Export) says how: back to metres and sigma in 1/m.
+    if meta.get("generator") == GENERATOR:
+        m[:3, :] /= UNITS.get(str(meta.get("units", "m")), 1.0)
+        density_scale /= float(meta.get("density_scale", 1.0)) or 1.0
     if world_from_file is not None:
         m = np.asarray(world_from_file, float) @ m
     return CloudVolume(np.clip(sigma * density_scale, 0.0, None), np.clip(mu, 0.0, 1.0), m, str(path), warnings)
