@@ -9,3 +9,19 @@ if __package__ and __package__.startswith("bl_ext."):
                           bpy.utils.extension_path_user(__package__, path="cache", create=True))
 
 from .addon import register, unregister  # noqa: E402, F401
+from .addon import version as _version  # noqa: E402
+
+__version__ = _version()
+# The scripting API (addon/blender/api.py), imported when first used: load_sky, bake, render, save_sky, Error.
+_API = ("load_sky", "bake", "render", "save_sky", "Error")
+
+
+def __getattr__(name):
+    if name in _API:
+        from .addon.blender import api
+        return getattr(api, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_API])

@@ -3,7 +3,8 @@
 
     python3.11 dev.py run      bake and render the bundled example sky headless (out/quickstart.vdb, .png)
     python3.11 dev.py test     run the linter (ruff) and the test suite
-    python3.11 dev.py build    build the installable extension zip into dist/ (downloads the bundled wheels)
+    python3.11 dev.py build    build the installable extension zips into dist/, one per platform (downloads
+                               the bundled wheels)
     python3.11 dev.py bench    run the bake benchmark (benchmarks/bake.py)
     python3.11 dev.py assets   write the node-group asset library node_groups/multigenre_clouds.blend
 """
@@ -40,21 +41,26 @@ def run_python(*args):
     return subprocess.run([PYTHON, *map(str, args)], cwd=ROOT).returncode
 
 
-def manifest_wheels():
+def manifest():
     import tomllib
     with open(ROOT / "blender_manifest.toml", "rb") as f:
-        return [ROOT / w for w in tomllib.load(f)["wheels"]]
+        return tomllib.load(f)
+
+
+def manifest_wheels():
+    return [ROOT / w for w in manifest()["wheels"]]
 
 
 def fetch_wheels():
-    """Download the wheels the manifest lists (linux-x64, CPython 3.11) unless they are already there."""
-    missing = [w for w in manifest_wheels() if not w.exists()]
-    if not missing:
-        return
-    specs = [w.name.split("-")[0] + "==" + w.name.split("-")[1] for w in missing]
-    subprocess.run([PYTHON, "-m", "pip", "download", "--disable-pip-version-check", "-q", "--no-deps",
-                    "--only-binary=:all:", "--platform", "manylinux_2_28_x86_64", "--python-version", "3.11",
-                    "-d", WHEELS, *specs], check=True)
+    """Download the wheels the manifest lists (CPython 3.11, each for its platform) unless they are there."""
+    for wheel in manifest_wheels():
+        if wheel.exists():
+            continue
+        name, version, *_, platform_tag = wheel.stem.split("-")
+        platform = [] if platform_tag == "any" else ["--platform", platform_tag.split(".")[-1]]
+        subprocess.run([PYTHON, "-m", "pip", "download", "--disable-pip-version-check", "-q", "--no-deps",
+                        "--only-binary=:all:", *platform, "--python-version", "3.11", "-d", WHEELS,
+                        f"{name}=={version}"], check=True)
 
 
 def blender_ext():
@@ -66,12 +72,17 @@ def blender_ext():
 
 
 def build(out_dir=ROOT / "dist"):
+    """Validate the extension and write one zip per platform of the manifest into ``out_dir``, each with that
+    platform's wheels (Blender's ``extension build --split-platforms``); each zip is validated again."""
     fetch_wheels()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tool = blender_ext()
     subprocess.run([PYTHON, tool, "validate", ROOT], check=True)
-    subprocess.run([PYTHON, tool, "build", "--source-dir", ROOT, "--output-dir", out_dir], check=True)
+    subprocess.run([PYTHON, tool, "build", "--split-platforms", "--source-dir", ROOT, "--output-dir", out_dir],
+                   check=True)
+    for archive in sorted(out_dir.glob("multigenre_clouds-*.zip")):
+        subprocess.run([PYTHON, tool, "validate", archive], check=True, stdout=subprocess.DEVNULL)
     return out_dir
 
 

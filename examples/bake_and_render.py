@@ -1,4 +1,4 @@
-"""Headless: enable the extension, load a sky file, bake it, render it with the Multigenre Sky engine.
+"""Headless: enable the extension, load a sky file, bake it, render it with the Multigenre Clouds engine.
 
     .venv/bin/python examples/bake_and_render.py examples/quickstart.toml out [--cycles]
 
@@ -47,7 +47,7 @@ def setup_render(scene, width, height, samples, camera=None, target=None, engine
         scene.collection.objects.link(sun)
     sun.data.energy = 4.0
     sun.data.angle = math.radians(0.53)
-    toward_sun = sun_vector(settings.sun_elevation, settings.sun_azimuth)
+    toward_sun = sun_vector(math.degrees(settings.sun_elevation), math.degrees(settings.sun_azimuth))
     sun.rotation_mode = "XYZ"
     sun.rotation_euler = (-toward_sun).to_track_quat("-Z", "Y").to_euler()
 

@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 def evaluation_seconds(obj, voxel_m):
     """Seconds to evaluate the node sky in the viewport with preview voxels of ``voxel_m``."""
-    mod = obj.modifiers["Multigenre Sky"]
+    mod = obj.modifiers["Multigenre Sky Nodes"]
     ident = mod.node_group.interface.items_tree["Preview Voxel Size"].identifier
     mod[ident] = voxel_m
     obj.data.update_tag()
@@ -97,7 +97,7 @@ def main(argv=None):
     bpy.ops.multigenre.add_node_sky()
     timings["build_groups_s"] = time.perf_counter() - t0
     node_obj = s.node_sky_object
-    mod = node_obj.modifiers["Multigenre Sky"]
+    mod = node_obj.modifiers["Multigenre Sky Nodes"]
     items = mod.node_group.interface.items_tree
     final = items["Voxel Size"].default_value
     timings["voxel_m"] = final
@@ -124,7 +124,7 @@ def main(argv=None):
     scene.cycles.volume_bounces, scene.cycles.max_bounces = 16, 16
     timings["cycles_render_s"] = render(scene, out / "cycles.png", "CYCLES")
     side_by_side(out / "engine.png", out / "cycles.png", out / "engine_vs_cycles.png",
-                 ("Multigenre Sky engine (multiple scattering)",
+                 ("Multigenre Clouds engine (multiple scattering)",
                   f"Cycles ({args.samples} samples, 16 volume bounces)"))
     (out / "timings.json").write_text(json.dumps(timings, indent=2))
     print(json.dumps(timings, indent=2))

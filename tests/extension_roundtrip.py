@@ -26,7 +26,14 @@ bpy.context.scene.multigenre_sky.output_path = str(out_dir / "zip_bake.vdb")
 report["bake"] = sorted(bpy.ops.multigenre.bake())
 site = Path(os.environ["BLENDER_USER_RESOURCES"]) / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
 report["wheels_installed"] = sorted(p.name for p in site.iterdir()) if site.exists() else []
+import miepython  # noqa: E402  (exact Mie needs it: bundled, so that phase is not an error in a zip)
 import numba  # noqa: E402  (the bundled wheel, imported by the extension)
+
+report["miepython"] = miepython.__version__
+clouds = __import__(module, fromlist=["load_sky"])          # the scripting API at the package's root
+report["version"] = clouds.__version__
+front = Path(repo.directory) / "multigenre_clouds" / "examples" / "cold_front" / "cold_front.toml"
+report["preset_genres"] = len(clouds.load_sky(front).genres)      # a shipped preset, with its maps
 
 report["kernel_cache"] = numba.config.CACHE_DIR
 report["user_resources"] = os.environ["BLENDER_USER_RESOURCES"]

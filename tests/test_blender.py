@@ -1,4 +1,6 @@
 """The add-on inside Blender: scene settings, the bake operator, the Volume object and its material."""
+import math
+
 import numpy as np
 import pytest
 from conftest import REPO
@@ -223,12 +225,12 @@ def test_the_engine_takes_the_skys_sun_without_a_light_and_names_the_lights_it_d
                                                                                               empty_scene):
     export = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
     s = empty_scene.multigenre_sky
-    s.sun_elevation, s.sun_azimuth = 12.0, 250.0
+    s.sun_elevation, s.sun_azimuth = math.radians(12.0), math.radians(250.0)
     for light in list(blender.data.lights):
         blender.data.lights.remove(light)
     depsgraph = blender.context.evaluated_depsgraph_get()
     sun = export.sun(empty_scene, depsgraph)
-    assert (sun.elevation_deg, sun.azimuth_deg) == (12.0, 250.0)          # no fixed 35 / 135 any more
+    assert (sun.elevation_deg, sun.azimuth_deg % 360) == pytest.approx((12.0, 250.0))  # no fixed 35 / 135 any more
     assert export.unrendered_lights(depsgraph) == []
     for name, kind in (("Lamp", "POINT"), ("Key", "SUN"), ("Rim", "SUN")):
         empty_scene.collection.objects.link(blender.data.objects.new(name, blender.data.lights.new(name, kind)))
@@ -355,3 +357,84 @@ def test_loading_a_sky_file_sets_up_what_its_first_render_needs(blender, empty_s
     if sky_mod.load(sky_file).camera.position is None:
         blender.ops.multigenre.load_sky(filepath=str(sky_file))
         assert empty_scene.camera.matrix_world == own
+
+
+def test_time_and_place_turn_the_sun_light_with_each_frames_hour(blender, empty_scene):
+    import datetime
+
+    from addon.core import solar_position
+    export = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    sky_bridge = __import__("bl_ext.dev.multigenre_clouds.addon.blender.sky_bridge", fromlist=["sky_bridge"])
+    assert blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "quickstart.toml")) == {"FINISHED"}
+    s = empty_scene.multigenre_sky
+    empty_scene.frame_start = 1
+    s.start_hour, s.hours_per_frame = 7.0, 2.0
+    s.latitude, s.longitude, s.date, s.utc_offset = math.radians(48.85), math.radians(2.35), (2026, 6, 21), 2.0
+    s.use_sun_position = True
+    place = solar_position.Place(48.85, 2.35, datetime.date(2026, 6, 21), 2.0)
+    light = blender.data.objects["Multigenre Sun"]
+    seen = []
+    for frame, hour in ((1, 7.0), (4, 13.0), (6, 17.0)):
+        empty_scene.frame_set(frame)
+        elevation, azimuth = solar_position.sun_direction(place, hour)
+        toward = np.array(light.matrix_world.to_3x3().col[2])
+        want = np.array(sky_mod_sun(elevation, azimuth))
+        np.testing.assert_allclose(toward, want, atol=1e-5)                  # the light Cycles renders
+        sun = export.sun(empty_scene, blender.context.evaluated_depsgraph_get())
+        assert (sun.elevation_deg, sun.azimuth_deg % 360) == pytest.approx((elevation, azimuth), abs=1e-3)
+        assert math.degrees(s.sun_elevation) == pytest.approx(elevation, abs=1e-3)   # shown in the panel
+        seen.append(elevation)
+    assert seen[0] < seen[2] < seen[1]
+    # The sky file written from the scene keeps the place; switched off, the angles rule again.
+    kept = sky_bridge.to_sky(s, scene=empty_scene).sun.place
+    assert (kept.date, kept.utc_offset_h) == (place.date, place.utc_offset_h)
+    assert (kept.latitude_deg, kept.longitude_deg) == pytest.approx((48.85, 2.35), abs=1e-5)
+    s.use_sun_position = False
+    s.sun_elevation = math.radians(10.0)
+    assert export.sun(empty_scene, blender.context.evaluated_depsgraph_get()).elevation_deg != pytest.approx(10.0)
+    empty_scene.frame_set(1)
+
+
+def sky_mod_sun(elevation, azimuth):
+    from addon.core import sky as sky_mod
+    return sky_mod.Sun(elevation, azimuth).direction()
+
+
+OLD_FILE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import math, os, bpy, dev
+dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
+bpy.ops.wm.open_mainfile(filepath=sys.argv[2])
+s = bpy.context.scene.multigenre_sky
+obj = s.node_sky_object
+drivers = sorted(d.data_path for d in obj.animation_data.drivers if "modifiers" in d.data_path)
+print("OLD", math.degrees(s.sun_elevation), math.degrees(s.sun_azimuth), s.hours_per_frame, s.file_version,
+      [m.name for m in obj.modifiers], drivers)
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[3])
+bpy.ops.wm.open_mainfile(filepath=sys.argv[3])
+s = bpy.context.scene.multigenre_sky
+print("AGAIN", math.degrees(s.sun_elevation), math.degrees(s.sun_azimuth), s.hours_per_frame)
+new = bpy.data.scenes.new("new").multigenre_sky
+print("NEW", new.hours_per_frame * 3600, math.degrees(new.sun_elevation))
+"""
+
+
+def test_a_file_saved_before_angle_units_opens_with_its_sun_and_time_lapse(tmp_path):
+    # tests/data/settings_v1.blend was saved by the add-on before file_version 2 (sun 20°, 200° stored as
+    # degrees, the old default of 1 h a frame, a node sky whose modifier was "Multigenre Sky").  In a process
+    # of its own: opening a file replaces this session's.
+    import subprocess
+    import sys
+    old = REPO / "tests" / "data" / "settings_v1.blend"
+    proc = subprocess.run([sys.executable, "-c", OLD_FILE, str(REPO), str(old), str(tmp_path / "resaved.blend")],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = {line.split(" ", 1)[0]: line.split(" ", 1)[1] for line in proc.stdout.splitlines()
+             if line.startswith(("OLD ", "AGAIN ", "NEW "))}
+    el, az, hours, version, rest = lines["OLD"].split(" ", 4)
+    assert (float(el), float(az), float(hours), int(version)) == pytest.approx((20.0, 200.0, 1.0, 2))
+    assert "['Multigenre Sky Nodes']" in rest and '["Multigenre Sky Nodes"]' in rest and \
+        '["Multigenre Sky"]' not in rest                                 # the driver moved with the modifier
+    assert [float(v) for v in lines["AGAIN"].split()] == pytest.approx([20.0, 200.0, 1.0])   # upgraded once
+    assert [float(v) for v in lines["NEW"].split()] == pytest.approx([10.0, 35.0])

@@ -192,7 +192,7 @@ def test_node_sky_object_is_live_and_bakes_its_node_values(blender, groups, tmp_
     blender.ops.multigenre.add_genre(genre="stratus")
     assert blender.ops.multigenre.add_node_sky() == {"FINISHED"}
     obj = s.node_sky_object
-    tree = obj.modifiers["Multigenre Sky"].node_group
+    tree = obj.modifiers["Multigenre Sky Nodes"].node_group
     assert tree.is_modifier and obj.data.materials[0].name == "Multigenre Cloud"
     # Preview voxels in the viewport, final voxels in renders (Is Viewport).
     depsgraph = blender.context.evaluated_depsgraph_get()
@@ -215,7 +215,7 @@ def test_world_setup_matches_the_engine_sun_and_zenith(blender, groups):
     from addon.core.render import daylight
     ws = __import__("bl_ext.dev.multigenre_clouds.addon.blender.world_setup", fromlist=["world_setup"])
     scene = blender.context.scene
-    scene.multigenre_sky.sun_elevation, scene.multigenre_sky.sun_azimuth = 30.0, 120.0
+    scene.multigenre_sky.sun_elevation, scene.multigenre_sky.sun_azimuth = np.radians(30.0), np.radians(120.0)
     assert blender.ops.multigenre.setup_world() == {"FINISHED"}
     sun = blender.data.objects[ws.SUN_NAME]
     z = np.array(sun.matrix_world.to_3x3().col[2])     # a Sun light shines along -Z: +Z points at the sun

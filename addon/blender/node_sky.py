@@ -5,7 +5,7 @@ from ...node_groups import cloud_material, library, sky_group
 from . import sky_bridge
 
 OBJECT_NAME = "Multigenre Node Sky"
-MODIFIER_NAME = "Multigenre Sky"
+MODIFIER_NAME = "Multigenre Sky Nodes"
 
 
 def sky_tree(obj):

@@ -1,13 +1,37 @@
-"""Operators: the scripting interface of the add-on inside Blender."""
+"""Operators: the add-on's actions inside Blender (``api.py`` wraps them for scripts)."""
+import sys
 import threading
+from dataclasses import dataclass, field
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
+from bpy_extras.io_utils import ExportHelper
 
+from ..cli import ProgressLine
 from ..core import bake as bake_mod
 from ..core import sequence
 from ..core import sky as sky_mod
 from . import coverage_ops, node_sky, scene_setup, sky_bridge, volume
+
+
+@dataclass
+class Outcome:
+    """What the last operator run reported as its error and wrote (``bpy.ops`` returns only its status)."""
+    error: str = None
+    paths: list = field(default_factory=list)
+
+
+last = Outcome()
+
+
+def report_error(op, message):
+    """Report an error as operators do, and keep it for the scripting API."""
+    last.error = message
+    op.report({"ERROR"}, message)
+
+
+def _started():
+    last.error, last.paths = None, []
 
 
 class MULTIGENRE_OT_load_sky(bpy.types.Operator):
@@ -23,10 +47,11 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
                                           "past the sky, the engine's exposure and Cycles' volume bounces")
 
     def execute(self, context):
+        _started()
         try:
             sky = sky_mod.load(bpy.path.abspath(self.filepath))
         except sky_mod.SkyFileError as exc:
-            self.report({"ERROR"}, str(exc))
+            report_error(self, str(exc))
             return {"CANCELLED"}
         sky_bridge.from_sky(sky, context.scene.multigenre_sky, coverage_ops.load_image)
         if sky.animation.frame_end > sky.animation.frame_start:
@@ -90,13 +115,9 @@ class MULTIGENRE_OT_remove_genre(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class MULTIGENRE_OT_bake(bpy.types.Operator):
-    bl_description = ("Bake the scene's sky to OpenVDB (one file, or a numbered sequence over the frame range) "
-                     "and show it in a Volume object (Esc cancels)")
-    bl_idname = "multigenre.bake"
-    bl_label = "Bake Sky"
-    bl_options = {"REGISTER", "UNDO"}
-
+class _Bake:
+    """The bake's steps, shared by Bake Sky and Export VDB (Blender registers each operator class once, so
+    they share this base instead of one subclassing the other)."""
     frames: EnumProperty(name="Frames", description="The current frame, or the scene's frame range", items=[
         ("CURRENT", "Current Frame", "Bake the current frame to the output file"),
         ("RANGE", "Frame Range", "Bake the scene's frame range to a VDB sequence (output_####.vdb); genres "
@@ -105,11 +126,14 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         ("SETTINGS", "Sky Settings", "The sky settings of the Clouds panel"),
         ("NODES", "Node Sky", "The node-sky object's Geometry Nodes values (as its modifier shows them)")])
 
+    def _output(self, settings):
+        return volume.output_path(settings)
+
     def _prepare(self, context):
         """The (frame, sky) pairs to bake and the output pattern, read on the main thread."""
         scene = context.scene
         settings = scene.multigenre_sky
-        pattern = volume.output_path(settings)
+        pattern = self._output(settings)
         reader = node_sky.sky_of if self.source == "NODES" else self._settings_sky
         try:
             if self.frames == "CURRENT":
@@ -117,10 +141,10 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
             else:
                 prepared = self._range_skies(scene, settings, reader), volume.sequence_pattern(pattern)
         except (sky_mod.SkyFileError, ValueError) as exc:
-            self.report({"ERROR"}, str(exc))
+            report_error(self, str(exc))
             return None
         if not any(sky.genres for _, sky in prepared[0]):
-            self.report({"ERROR"}, "Nothing to bake: the sky has no enabled genre (add one with Add Genre)")
+            report_error(self, "Nothing to bake: the sky has no enabled genre (add one with Add Genre)")
             return None
         return prepared
 
@@ -151,8 +175,9 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
                 volume.update(context.scene, context.scene.multigenre_sky, paths[0],
                               sequence=(skies[0][0], len(skies)))
         except RuntimeError as exc:
-            self.report({"ERROR"}, str(exc))
+            report_error(self, str(exc))
             return {"CANCELLED"}
+        last.paths = paths
         for w in sorted({w for r in results for w in r.warnings}):
             self.report({"WARNING"}, w)
         if not bpy.data.filepath and context.scene.multigenre_sky.output_path.startswith("//"):
@@ -171,25 +196,35 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
         return records, results
 
     def execute(self, context):
+        _started()
         prepared = self._prepare(context)
         if prepared is None:
             return {"CANCELLED"}
         skies, pattern = prepared
         wm = context.window_manager
         wm.progress_begin(0, 100)
+        line = ProgressLine(sys.stderr) if bpy.app.background else None     # headless: as the command line
+
+        def progress(fraction, message):
+            wm.progress_update(int(100 * fraction))
+            if line is not None:
+                line(fraction, message)
         try:
-            records, results = self._bake(skies, pattern, lambda f, m: wm.progress_update(int(100 * f)))
+            records, results = self._bake(skies, pattern, progress)
         except (bake_mod.BakeRefused, ValueError, OSError) as exc:
-            self.report({"ERROR"}, str(exc))
+            report_error(self, str(exc))
             return {"CANCELLED"}
         finally:
             wm.progress_end()
+            if line is not None:
+                line.close()
         return self._finish(context, skies, pattern, records, results)
 
     # Interactive: bake on a worker thread (no bpy there), poll it from a timer, Esc cancels.
     def invoke(self, context, event):
         if bpy.app.background:
             return self.execute(context)
+        _started()
         prepared = self._prepare(context)
         if prepared is None:
             return {"CANCELLED"}
@@ -231,10 +266,59 @@ class MULTIGENRE_OT_bake(bpy.types.Operator):
             self.report({"WARNING"}, "Bake cancelled; nothing was written")
             return {"CANCELLED"}
         if error is not None:
-            self.report({"ERROR"}, str(error))
+            report_error(self, str(error))
             return {"CANCELLED"}
         return self._finish(context, self._skies, self._pattern, *self._state["result"])
 
 
+class MULTIGENRE_OT_bake(_Bake, bpy.types.Operator):
+    bl_description = ("Bake the scene's sky to OpenVDB (one file, or a numbered sequence over the frame range) "
+                     "and show it in a Volume object (Esc cancels)")
+    bl_idname = "multigenre.bake"
+    bl_label = "Bake Sky"
+    bl_options = {"REGISTER", "UNDO"}
+
+
+class MULTIGENRE_OT_export_vdb(_Bake, bpy.types.Operator, ExportHelper):
+    bl_description = ("Bake the sky into a VDB file for other tools: density scaled to a maximum, lengths in "
+                     "centimetres, a velocity grid from the winds (the metadata records each); the sky's Volume "
+                     "object is left as it is")
+    bl_idname = "multigenre.export_vdb"
+    bl_label = "Export VDB"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".vdb"
+    filter_glob: StringProperty(default="*.vdb", options={"HIDDEN"})
+    density_max: FloatProperty(name="Density Maximum", min=0.0, default=1.0,
+                               description="Scale the density so that its largest value is this (tools that "
+                                           "expect normalised density); 0 keeps sigma per unit length")
+    units: EnumProperty(name="Units", description="Length unit of the grids' transform and of the density", items=[
+        ("m", "Metres", "World-space metres (the add-on's own files)"),
+        ("cm", "Centimetres", "World-space centimetres (tools and pipelines in cm)")])
+    velocity: BoolProperty(name="Velocity", default=True,
+                           description="Add a 'velocity' vector grid (units per second): the winds carrying the "
+                                       "clouds, for motion blur")
+
+    def _output(self, settings):
+        return bpy.path.abspath(self.filepath)
+
+    def _prepare(self, context):
+        prepared = super()._prepare(context)
+        if prepared is not None:
+            options = sky_mod.Export(density_max=self.density_max, units=self.units, velocity=self.velocity)
+            for _, sky in prepared[0]:
+                sky.export = options
+        return prepared
+
+    def _finish(self, context, skies, pattern, records, results):
+        last.paths = [r["path"] for r in records]
+        what = last.paths[0] if len(last.paths) == 1 else f"{len(last.paths)} frames at {pattern}"
+        self.report({"INFO"}, f"Exported {what}")
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        return ExportHelper.invoke(self, context, event)
+
+
 classes = (MULTIGENRE_OT_load_sky, MULTIGENRE_OT_add_genre, MULTIGENRE_OT_reset_genre, MULTIGENRE_OT_remove_genre,
-           MULTIGENRE_OT_bake)
+           MULTIGENRE_OT_bake, MULTIGENRE_OT_export_vdb)

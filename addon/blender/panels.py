@@ -1,4 +1,5 @@
-"""The Sky panel in the 3D view's sidebar (N panel, tab "Clouds")."""
+"""The Multigenre Sky panel in the 3D view's sidebar (N panel, tab "Clouds") and its sub-panels: domain, sun
+and time, genres, bake, Geometry Nodes."""
 import bpy
 
 
@@ -18,32 +19,69 @@ class MULTIGENRE_UL_coverage_keys(bpy.types.UIList):
                   icon="IMAGE_DATA" if item.image else "ERROR")
 
 
-class MULTIGENRE_PT_sky(bpy.types.Panel):
-    bl_idname = "MULTIGENRE_PT_sky"
-    bl_label = "Multigenre Sky"
+class _SidebarPanel:
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Clouds"
 
+
+class _SkySubPanel(_SidebarPanel):
+    bl_parent_id = "MULTIGENRE_PT_sky"
+
     def draw(self, context):
-        s = context.scene.multigenre_sky
-        layout = self.layout
-        layout.use_property_split = True
-        layout.operator("multigenre.load_sky", icon="FILE_FOLDER")
+        self.layout.use_property_split = True
+        self.draw_settings(context.scene.multigenre_sky, self.layout)
+
+
+class MULTIGENRE_PT_sky(_SidebarPanel, bpy.types.Panel):
+    """The sky: load one from a file; its parts are the sub-panels below."""
+    bl_idname = "MULTIGENRE_PT_sky"
+    bl_label = "Multigenre Sky"
+
+    def draw(self, context):
+        row = self.layout.row(align=True)
+        row.menu("MULTIGENRE_MT_add_sky", icon="ADD")
+        row.operator("multigenre.load_sky", text="Load", icon="FILE_FOLDER")
+        row.operator("multigenre.save_sky", text="Save", icon="FILE_TICK")
+
+
+class MULTIGENRE_PT_sky_domain(_SkySubPanel, bpy.types.Panel):
+    bl_label = "Domain"
+
+    def draw_settings(self, s, layout):
         col = layout.column(align=True)
         for name in ("x_range", "y_range", "z_range", "voxel_size", "seed"):
             col.prop(s, name)
         col = layout.column(align=True)
-        col.prop(s, "sun_elevation")
-        col.prop(s, "sun_azimuth")
-        col.prop(s, "wind")
-        col.prop(s, "upper_wind")
+        col.prop(s, "terrain_object")
+        col.prop(s, "terrain_filter_radius")
+
+
+class MULTIGENRE_PT_sky_sun(_SkySubPanel, bpy.types.Panel):
+    bl_label = "Sun and Time"
+
+    def draw_settings(self, s, layout):
         col = layout.column(align=True)
         col.prop(s, "start_hour")
         col.prop(s, "hours_per_frame")
+        layout.prop(s, "use_sun_position")
         col = layout.column(align=True)
-        col.prop(s, "terrain_object")
-        col.prop(s, "terrain_filter_radius")
+        if s.use_sun_position:
+            for name in ("latitude", "longitude", "date", "utc_offset"):
+                col.prop(s, name)
+        sub = layout.column(align=True)
+        sub.enabled = not s.use_sun_position        # computed from the place and the hour
+        sub.prop(s, "sun_elevation")
+        sub.prop(s, "sun_azimuth")
+        col = layout.column(align=True)
+        col.prop(s, "wind")
+        col.prop(s, "upper_wind")
+
+
+class MULTIGENRE_PT_sky_genres(_SkySubPanel, bpy.types.Panel):
+    bl_label = "Genres"
+
+    def draw_settings(self, s, layout):
         row = layout.row()
         row.template_list("MULTIGENRE_UL_genres", "", s, "genres", s, "active_genre", rows=3)
         ops = row.column(align=True)
@@ -51,23 +89,6 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
         ops.operator("multigenre.remove_genre", text="", icon="REMOVE")
         if 0 <= s.active_genre < len(s.genres):
             self._draw_genre(layout, s.genres[s.active_genre])
-        layout.prop(s, "output_path")
-        layout.prop(s, "memory_budget_gb")
-        row = layout.row(align=True)
-        row.operator("multigenre.bake", icon="RENDER_STILL").frames = "CURRENT"
-        row.operator("multigenre.bake", text="Bake Frame Range", icon="RENDER_ANIMATION").frames = "RANGE"
-        box = layout.box()
-        box.label(text="Geometry Nodes and Cycles", icon="GEOMETRY_NODES")
-        row = box.row(align=True)
-        row.operator("multigenre.add_node_sky", icon="ADD")
-        if s.node_sky_object is not None:
-            op = row.operator("multigenre.bake", text="Bake Node Sky", icon="RENDER_STILL")
-            op.frames, op.source = "CURRENT", "NODES"
-        box.operator("multigenre.setup_world", icon="WORLD")
-        col = box.column(align=True)
-        col.label(text="Node groups as assets: add the add-on's node_groups")
-        col.label(text="folder in Preferences > File Paths > Asset Libraries")
-        col.operator("multigenre.add_asset_library", icon="ASSET_MANAGER")
 
     @staticmethod
     def _draw_genre(layout, g):
@@ -114,4 +135,33 @@ class MULTIGENRE_PT_sky(bpy.types.Panel):
             col.prop(g, name)
 
 
-classes = (MULTIGENRE_UL_genres, MULTIGENRE_UL_coverage_keys, MULTIGENRE_PT_sky)
+class MULTIGENRE_PT_sky_bake(_SkySubPanel, bpy.types.Panel):
+    bl_label = "Bake"
+
+    def draw_settings(self, s, layout):
+        layout.prop(s, "output_path")
+        layout.prop(s, "memory_budget_gb")
+        row = layout.row(align=True)
+        row.operator("multigenre.bake", icon="RENDER_STILL").frames = "CURRENT"
+        row.operator("multigenre.bake", text="Bake Frame Range", icon="RENDER_ANIMATION").frames = "RANGE"
+
+
+class MULTIGENRE_PT_sky_nodes(_SkySubPanel, bpy.types.Panel):
+    bl_label = "Geometry Nodes and Cycles"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw_settings(self, s, layout):
+        row = layout.row(align=True)
+        row.operator("multigenre.add_node_sky", icon="ADD")
+        if s.node_sky_object is not None:
+            op = row.operator("multigenre.bake", text="Bake Node Sky", icon="RENDER_STILL")
+            op.frames, op.source = "CURRENT", "NODES"
+        layout.operator("multigenre.setup_world", icon="WORLD")
+        col = layout.column(align=True)
+        col.label(text="Node groups as assets: add the add-on's node_groups")
+        col.label(text="folder in Preferences > File Paths > Asset Libraries")
+        col.operator("multigenre.add_asset_library", icon="ASSET_MANAGER")
+
+
+classes = (MULTIGENRE_UL_genres, MULTIGENRE_UL_coverage_keys, MULTIGENRE_PT_sky, MULTIGENRE_PT_sky_domain,
+           MULTIGENRE_PT_sky_sun, MULTIGENRE_PT_sky_genres, MULTIGENRE_PT_sky_bake, MULTIGENRE_PT_sky_nodes)

@@ -2,6 +2,8 @@
 
 A genre's parameters are generated from ``addon/data/*_parameters.toml`` so
 their bounds and tooltips are the sky file's."""
+import math
+
 import bpy
 from bpy.props import (
     BoolProperty,
@@ -10,11 +12,20 @@ from bpy.props import (
     FloatProperty,
     FloatVectorProperty,
     IntProperty,
+    IntVectorProperty,
     PointerProperty,
     StringProperty,
 )
 
 from ..core import genres as genre_table
+
+HOURS_PER_FRAME = 10.0 / 3600.0     # a new scene's time-lapse: 10 s a frame keeps a painted sky in view
+FILE_VERSION = 2                    # 2: sun angles in radians, 10 s a frame, "Multigenre Sky Nodes" modifier
+
+
+def _sun_position_changed(self, context):
+    from . import sun_position
+    sun_position.follow(self.id_data)
 
 
 def _genre_items(self, context):
@@ -141,16 +152,36 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
             description="Bottom and top of the baked domain, in metres above sea level"),
         "voxel_size": FloatProperty(name="Voxel Size (m)", min=0.5, max=10000.0, default=50.0,
             description="Edge of one voxel of the bake: halving it makes the bake about 8 times larger"),
-        "sun_elevation": FloatProperty(name="Sun Elevation", min=-90.0, max=90.0, default=35.0,
-            description="Sun height above the horizon in degrees; used when the scene has no Sun light"),
-        "sun_azimuth": FloatProperty(name="Sun Azimuth", min=-360.0, max=360.0, default=135.0,
-            description="Sun direction in degrees clockwise from north (+y); used when the scene has no Sun light"),
+        "sun_elevation": FloatProperty(name="Sun Elevation", subtype="ANGLE", unit="ROTATION",
+            min=-math.pi / 2, max=math.pi / 2, default=math.radians(35.0),
+            description="Sun height above the horizon; used when the scene has no Sun light and no Time and Place"),
+        "sun_azimuth": FloatProperty(name="Sun Azimuth", subtype="ANGLE", unit="ROTATION",
+            min=-2 * math.pi, max=2 * math.pi, default=math.radians(135.0),
+            description="Sun direction clockwise from north (+y); used when the scene has no Sun light and no "
+                        "Time and Place"),
+        "use_sun_position": BoolProperty(name="Time and Place", default=False, update=_sun_position_changed,
+            description="Place the sun from a latitude, longitude, date and the hour of each frame (Start Hour "
+                        "and Hours per Frame), so a time-lapse moves it; the Sun light follows"),
+        "latitude": FloatProperty(name="Latitude", subtype="ANGLE", unit="ROTATION", min=-math.pi / 2,
+            max=math.pi / 2, default=math.radians(45.0), update=_sun_position_changed,
+            description="Latitude of the scene's origin, north positive"),
+        "longitude": FloatProperty(name="Longitude", subtype="ANGLE", unit="ROTATION", min=-math.pi,
+            max=math.pi, default=0.0, update=_sun_position_changed,
+            description="Longitude of the scene's origin, east positive"),
+        "date": IntVectorProperty(name="Date", size=3, default=(2026, 6, 21), min=1, max=9999,
+            update=_sun_position_changed, description="Year, month and day of the first frame"),
+        "utc_offset": FloatProperty(name="UTC Offset (h)", min=-14.0, max=14.0, default=0.0,
+            update=_sun_position_changed,
+            description="Hours the clock time (Start Hour) is ahead of UTC: +1 for Paris in winter"),
         "wind": FloatVectorProperty(name="Wind (m/s)", size=2, default=(0.0, 0.0),
                                     description="Wind carrying the coverage maps and the clouds (keyable)"),
         "start_hour": FloatProperty(name="Start Hour", min=-1e6, max=1e6, default=12.0,
-                                    description="Hour of the day at the scene's first frame"),
-        "hours_per_frame": FloatProperty(name="Hours per Frame", min=1e-6, max=1e4, default=1.0,
-                                         description="Time-lapse rate: how much weather time a frame spans"),
+                                    update=_sun_position_changed,
+                                    description="Hour of the day (clock time) at the scene's first frame"),
+        "hours_per_frame": FloatProperty(name="Hours per Frame", min=1e-6, max=1e4, default=HOURS_PER_FRAME,
+            precision=4, update=_sun_position_changed,
+            description="Time-lapse rate: how much weather time a frame spans (default 10 s, so a 10 m/s "
+                        "wind moves the clouds 100 m a frame)"),
         "upper_wind": FloatVectorProperty(name="Upper Wind (m/s)", size=2, default=(0.0, 0.0),
                                           description="Wind near the tropopause, which pushes anvils"),
         "terrain_object": PointerProperty(name="Terrain", type=bpy.types.Object,
@@ -169,6 +200,8 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
             description="Bakes and renders estimated above this memory are refused before they start, with advice"),
         "volume_object": PointerProperty(name="Volume", type=bpy.types.Object,
             description="The Volume object that shows the last bake"),
+        "file_version": IntProperty(name="File Version", default=0, options={"HIDDEN"},
+            description="Version of these settings when the file was saved (versioning.py upgrades older ones)"),
         "node_sky_object": PointerProperty(name="Node Sky", type=bpy.types.Object,
                                            description="Volume object showing the sky with Geometry Nodes"),
     }

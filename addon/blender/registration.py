@@ -7,15 +7,27 @@ from . import (
     node_sky,
     operators,
     panels,
+    presets,
     properties,
     render_panels,
     render_properties,
+    sky_file,
+    sun_position,
+    versioning,
     world_setup,
 )
 
 _CLASSES = (*properties.classes, *render_properties.classes, *operators.classes, *coverage_ops.classes,
-            *node_sky.classes, *world_setup.classes, *panels.classes, *render_panels.classes, *engine.classes)
-_MODULES = (properties, render_properties, render_panels, coverage_ops)
+            *node_sky.classes, *world_setup.classes, *sky_file.classes, *presets.classes, *panels.classes,
+            *render_panels.classes, *engine.classes)
+_MODULES = (properties, render_properties, render_panels, coverage_ops, sun_position, versioning, presets)
+CLI_COMMAND = "multigenre_clouds"           # blender -c multigenre_clouds bake|render ...
+_cli_handle = []
+
+
+def run_command_line(argv):
+    from .. import cli
+    return cli.main(argv, prog=f"blender -c {CLI_COMMAND}")
 
 
 def register():
@@ -23,9 +35,12 @@ def register():
         bpy.utils.register_class(cls)
     for module in _MODULES:
         module.register()
+    _cli_handle.append(bpy.utils.register_cli_command(CLI_COMMAND, run_command_line))
 
 
 def unregister():
+    while _cli_handle:
+        bpy.utils.unregister_cli_command(_cli_handle.pop())
     for module in reversed(_MODULES):
         module.unregister()
     for cls in reversed(_CLASSES):

@@ -1,4 +1,4 @@
-"""Render-properties panels of the Multigenre Sky engine, and the built-in panels it shares."""
+"""Render-properties panels of the Multigenre Clouds engine, and the built-in panels it shares."""
 import bpy
 
 ENGINE = "MULTIGENRE_SKY"
@@ -19,7 +19,7 @@ class _EnginePanel:
 
 
 class MULTIGENRE_PT_render(_EnginePanel, bpy.types.Panel):
-    bl_label = "Multigenre Sky"
+    bl_label = "Multigenre Clouds"
     bl_context = "render"
 
     def draw(self, context):
@@ -41,7 +41,7 @@ class MULTIGENRE_PT_render(_EnginePanel, bpy.types.Panel):
 
 
 class MULTIGENRE_PT_volume(_EnginePanel, bpy.types.Panel):
-    bl_label = "Multigenre Sky"
+    bl_label = "Multigenre Clouds"
     bl_context = "data"
 
     @classmethod

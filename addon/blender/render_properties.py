@@ -1,4 +1,4 @@
-"""Settings of the Multigenre Sky render engine (``scene.multigenre_render``) and per-volume options."""
+"""Settings of the Multigenre Clouds render engine (``scene.multigenre_render``) and per-volume options."""
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, PointerProperty
 

@@ -4,10 +4,12 @@ import math
 
 import bpy
 import numpy as np
-from mathutils import Matrix, Vector
+from mathutils import Matrix
+
+from . import sun_position
+from .sun_position import SUN_NAME
 
 CAMERA_NAME = "Multigenre Camera"
-SUN_NAME = "Multigenre Sun"
 CYCLES_VOLUME_BOUNCES = 16      # Cycles' default of 0 renders clouds dark; 16 carries most of their light
 ENGINE_EXPOSURE = 3.0           # the command line's fixed x8 (core/render/image.py: view_transform)
 
@@ -59,8 +61,7 @@ def sun(scene, sky):
         scene.collection.objects.link(light)
     light.data.energy = sky.sun.irradiance
     light.data.angle = 2.0 * sky.sun.angular_radius
-    light.rotation_mode = "QUATERNION"          # a light shines down its -Z: -Z away from the sun
-    light.rotation_quaternion = (-Vector(tuple(sky.sun.direction()))).to_track_quat("-Z", "Y")
+    sun_position.aim(light, sky.current_sun.direction())
     return light
 
 

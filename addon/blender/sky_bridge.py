@@ -1,10 +1,13 @@
 """Between the scene's sky settings and ``core.sky.Sky``."""
+import math
+
 import bpy
 import numpy as np
 from mathutils import Vector
 from mathutils.bvhtree import BVHTree
 
 from ..core import sky as sky_mod
+from . import sun_position
 
 
 def image_coverage(image):
@@ -43,28 +46,21 @@ def terrain_heights(obj, domain, metres_per_unit, depsgraph, resolution=256):
     return heights
 
 
-def to_sky(settings, name="sky", scene=None, frame=None, images=None, terrain=None):
-    """A core Sky from ``scene.multigenre_sky`` at ``frame`` (default: the current frame).
-
-    Raises SkyFileError with the property's name on bad values.  ``images`` (a dict) caches coverage
-    arrays by image name and ``terrain`` a height array, across the frames of a range bake."""
-    scene = scene or bpy.context.scene
-    frame = scene.frame_current if frame is None else frame
-    images = {} if images is None else images
+def settings_table(settings, scene):
+    """The settings as a sky file's table (what ``core.sky.from_dict`` reads).  The coverage of a genre painted
+    or keyed in images is left at 1.0: ``to_sky`` puts the arrays in, ``sky_file.save`` the image files."""
     data = {
-        "name": name, "seed": settings.seed,
+        "name": scene.name, "seed": settings.seed,
         "animation": {"frame_start": scene.frame_start, "frame_end": max(scene.frame_start, scene.frame_end),
                       "start_hour": settings.start_hour, "hours_per_frame": settings.hours_per_frame},
         "domain": {"x": list(settings.x_range), "y": list(settings.y_range), "z": list(settings.z_range),
                    "voxel_size": settings.voxel_size},
-        "sun": {"elevation_deg": settings.sun_elevation, "azimuth_deg": settings.sun_azimuth},
+        "sun": _sun_table(settings),
         "wind": {"velocity": list(settings.wind), "upper_velocity": list(settings.upper_wind)},
         "bake": {"memory_budget_gb": settings.memory_budget_gb},
         "genres": {},
     }
-    maps = {}
-    wind_paths = {}
-    for n, item in enumerate(settings.genres):
+    for item in settings.genres:
         if not item.enabled:
             continue
         if item.key in data["genres"]:
@@ -73,8 +69,6 @@ def to_sky(settings, name="sky", scene=None, frame=None, images=None, terrain=No
         entry["density"] = item.density
         if item.use_own_wind:
             entry["wind"] = list(item.wind)
-        wind_paths[item.key] = (f"multigenre_sky.genres[{n}].wind" if item.use_own_wind else "multigenre_sky.wind",
-                                item.wind if item.use_own_wind else settings.wind)
         if item.genre == "cumulonimbus" and len(item.cells):
             entry["cells"] = [list(c.location) for c in item.cells]
         if item.coverage_source == "CONSTANT":
@@ -83,22 +77,48 @@ def to_sky(settings, name="sky", scene=None, frame=None, images=None, terrain=No
             entry["coverage"] = {"source": "procedural", "amount": item.coverage_amount,
                                  "scale_m": item.coverage_scale}
         else:
-            maps[item.key] = _coverage_maps(item, images)
             entry["coverage"] = 1.0
         data["genres"][item.key] = entry
+    return data
+
+
+def to_sky(settings, name="sky", scene=None, frame=None, images=None, terrain=None):
+    """A core Sky from ``scene.multigenre_sky`` at ``frame`` (default: the current frame).
+
+    Raises SkyFileError with the property's name on bad values.  ``images`` (a dict) caches coverage
+    arrays by image name and ``terrain`` a height array, across the frames of a range bake."""
+    scene = scene or bpy.context.scene
+    frame = scene.frame_current if frame is None else frame
+    images = {} if images is None else images
+    data = settings_table(settings, scene)
+    data["name"] = name
     sky = sky_mod.from_dict(data)
     sky.frame = frame
-    for key, (path, value) in wind_paths.items():
-        sky.layer(key).shift = _wind_shift(scene, path, tuple(value), sky.animation, frame)
+    for n, item in enumerate(settings.genres):
+        if not item.enabled:
+            continue
+        layer = sky.layer(item.key)
+        path, value = ((f"multigenre_sky.genres[{n}].wind", item.wind) if item.use_own_wind
+                       else ("multigenre_sky.wind", settings.wind))
+        layer.shift = _wind_shift(scene, path, tuple(value), sky.animation, frame)
+        if item.coverage_source in ("IMAGE", "KEYS"):
+            layer.coverage = _coverage_maps(item, images)
     if settings.terrain_object is not None:
         sky.terrain.source = "array"
         sky.terrain.filter_radius_m = settings.terrain_filter_radius
         sky.terrain.array = terrain if terrain is not None else terrain_heights(
             settings.terrain_object, sky.domain, scene.unit_settings.scale_length,
             bpy.context.evaluated_depsgraph_get())
-    for key, cov in maps.items():
-        sky.layer(key).coverage = cov
     return sky
+
+
+def _sun_table(settings):
+    where = sun_position.place(settings)
+    if where is None:
+        return {"elevation_deg": math.degrees(settings.sun_elevation),
+                "azimuth_deg": math.degrees(settings.sun_azimuth)}
+    return {"latitude_deg": round(where.latitude_deg, 6), "longitude_deg": round(where.longitude_deg, 6),
+            "date": where.date, "utc_offset_h": where.utc_offset_h}
 
 
 def _coverage_maps(item, images):
@@ -163,7 +183,14 @@ def from_sky(sky, settings, load_image):
     settings.seed = sky.seed
     settings.x_range, settings.y_range, settings.z_range = d.x, d.y, d.z
     settings.voxel_size = d.voxel_size
-    settings.sun_elevation, settings.sun_azimuth = sky.sun.elevation_deg, sky.sun.azimuth_deg
+    settings.sun_elevation = math.radians(sky.sun.elevation_deg)
+    settings.sun_azimuth = math.radians(sky.sun.azimuth_deg)
+    place = sky.sun.place
+    if place is not None:
+        settings.latitude, settings.longitude = math.radians(place.latitude_deg), math.radians(place.longitude_deg)
+        settings.date = (place.date.year, place.date.month, place.date.day)
+        settings.utc_offset = place.utc_offset_h
+    settings.use_sun_position = place is not None
     settings.wind = sky.wind.velocity
     settings.upper_wind = sky.wind.upper_velocity
     settings.start_hour = sky.animation.start_hour

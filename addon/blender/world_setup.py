@@ -20,8 +20,9 @@ from mathutils import Vector
 from ..core import bundled
 from ..core.render import daylight
 from ..core.sky import SUN_ANGULAR_RADIUS, Sun
+from . import sun_position
+from .sun_position import SUN_NAME
 
-SUN_NAME = "Multigenre Sun"
 WORLD_NAME = "Multigenre Sky World"
 
 
@@ -42,7 +43,7 @@ def sun_object(scene, elevation_deg, azimuth_deg, irradiance):
     emission = next(n for n in obj.data.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
     emission.inputs["Color"].default_value = (*colour, 1.0)
     emission.inputs["Strength"].default_value = transmitted
-    obj.rotation_euler = (-toward_sun(elevation_deg, azimuth_deg)).to_track_quat("-Z", "Y").to_euler()
+    sun_position.aim(obj, Sun(elevation_deg, azimuth_deg).direction())
     return obj
 
 
@@ -100,14 +101,14 @@ def luminance(rgb):
 
 def setup(scene, calibrate=True):
     """Sun light and world for ``scene`` from its sky settings; returns (sun object, world, world strength)."""
-    s = scene.multigenre_sky
     existing = bpy.data.objects.get(SUN_NAME)
     irradiance = existing.data.energy if existing is not None and existing.type == "LIGHT" else 1.0
-    sun = sun_object(scene, s.sun_elevation, s.sun_azimuth, irradiance)
-    world = sky_world(s.sun_elevation, s.sun_azimuth, 1.0)
+    elevation, azimuth = sun_position.angles_deg(scene)
+    sun = sun_object(scene, elevation, azimuth, irradiance)
+    world = sky_world(elevation, azimuth, 1.0)
     strength = 1.0
     if calibrate:
-        target = luminance(daylight.zenith_radiance(s.sun_elevation, s.sun_azimuth, irradiance))
+        target = luminance(daylight.zenith_radiance(elevation, azimuth, irradiance))
         measured = luminance(render_world_radiance(world, (0.0, 0.0, 1.0)))
         strength = target / measured if measured > 0 else 1.0
         world.node_tree.nodes["Background"].inputs["Strength"].default_value = strength
@@ -116,7 +117,7 @@ def setup(scene, calibrate=True):
 
 
 class MULTIGENRE_OT_setup_world(bpy.types.Operator):
-    bl_description = ("Add a Sun light and a Sky Texture world matched to the Multigenre Sky engine (sun "
+    bl_description = ("Add a Sun light and a Sky Texture world matched to the Multigenre Clouds engine (sun "
                      "direction, sunlight through the air, zenith brightness), so Cycles and EEVEE renders "
                      "compare with the engine's")
     bl_idname = "multigenre.setup_world"

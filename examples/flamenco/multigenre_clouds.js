@@ -1,5 +1,5 @@
 // Multigenre Clouds: a Flamenco 3 job type that bakes a sky's VDB sequence once, then renders its frames in
-// chunks with Blender (the Multigenre Sky engine or Cycles, as the file is set up).
+// chunks with Blender (the Multigenre Clouds engine or Cycles, as the file is set up).
 //
 // Install: copy this file into the `scripts/` folder beside the Flamenco Manager executable and restart the
 // Manager; "Multigenre Clouds: Bake and Render" then appears among the job types of Blender's Flamenco add-on.

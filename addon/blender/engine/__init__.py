@@ -1,4 +1,4 @@
-"""The Multigenre Sky render engine: a thin RenderEngine that dispatches to the final-render and viewport paths."""
+"""The Multigenre Clouds render engine: a thin RenderEngine that dispatches to the final-render and viewport paths."""
 import bpy
 
 from . import final, viewport
@@ -6,7 +6,7 @@ from . import final, viewport
 
 class MULTIGENRE_RE_sky(bpy.types.RenderEngine):
     bl_idname = "MULTIGENRE_SKY"
-    bl_label = "Multigenre Sky"
+    bl_label = "Multigenre Clouds"
     bl_use_preview = False
     bl_use_postprocess = True
     bl_use_shading_nodes_custom = False

@@ -8,6 +8,7 @@ from ...core import sky as sky_mod
 from ...core.render import phase as ph
 from ...core.render import renderer as R
 from ...core.render import volumes as vol
+from .. import sun_position
 
 
 def metres_per_unit(scene):
@@ -36,15 +37,17 @@ def camera(scene, obj, width, height):
 
 def sun(scene, depsgraph):
     """The sun: the first Sun light (its +Z axis points at the sun, its strength is the irradiance), else the
-    sky settings' Sun Elevation and Azimuth, so a sky without a light is lit as its settings say."""
+    sky settings' Sun Elevation and Azimuth, so a sky without a light is lit as its settings say.  With Time and
+    Place on, the place's sun at this frame gives the direction (the light's strength, colour and size stay)."""
+    placed = scene.multigenre_sky.use_sun_position
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type == "LIGHT" and obj.data.type == "SUN":
-            return sky_mod.Sun.from_direction(inst.matrix_world.to_3x3().col[2], irradiance=obj.data.energy,
-                                              color=tuple(obj.data.color),
+            toward = (sky_mod.Sun(*sun_position.angles_deg(scene)).direction() if placed
+                      else inst.matrix_world.to_3x3().col[2])
+            return sky_mod.Sun.from_direction(toward, irradiance=obj.data.energy, color=tuple(obj.data.color),
                                               angular_radius=max(obj.data.angle / 2.0, 1e-4))
-    s = scene.multigenre_sky
-    return sky_mod.Sun(s.sun_elevation, s.sun_azimuth, irradiance=1.0)
+    return sky_mod.Sun(*sun_position.angles_deg(scene), irradiance=1.0)
 
 
 def unrendered_lights(depsgraph):

@@ -55,7 +55,7 @@ def render(engine, depsgraph):
 
     def progress(fraction):
         engine.update_progress(fraction)
-        engine.update_stats("", f"Multigenre Sky | {fraction * 100:.0f}%")
+        engine.update_stats("", f"Multigenre Clouds | {fraction * 100:.0f}%")
 
     try:
         out = R.render(render_scene, settings, width, height, progress=progress, should_cancel=engine.test_break,
@@ -63,4 +63,4 @@ def render(engine, depsgraph):
     except Exception as exc:
         _fail(engine, exc)
         return
-    engine.update_stats("", f"Multigenre Sky | {out.stats['seconds']:.1f} s")
+    engine.update_stats("", f"Multigenre Clouds | {out.stats['seconds']:.1f} s")

@@ -1,0 +1,182 @@
+"""Inside Blender: the shipped presets, Save Sky File's round trip, the scripting API and the command line."""
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+
+def _module(name):
+    return __import__(f"bl_ext.dev.multigenre_clouds{'.' + name if name else ''}", fromlist=["_"])
+
+
+def test_the_add_sky_menu_loads_every_shipped_preset(blender, empty_scene):
+    from addon.core import sky as sky_mod
+    presets = _module("addon.blender.presets")
+    paths = presets.skies()
+    shipped = sorted((REPO / "examples").rglob("*.toml"))
+    assert sorted(paths) == shipped and len(paths) == 15      # quickstart, mixed sky, cold front, 12 genre skies
+    assert presets.label(paths[2]) == "Cold Front"
+    for path in paths:
+        assert blender.ops.multigenre.load_sky(filepath=str(path)) == {"FINISHED"}, path
+        sky = sky_mod.load(path)
+        assert [g.genre for g in empty_scene.multigenre_sky.genres] == [g.genre for g in sky.genres], path
+    blender.ops.multigenre.load_sky(filepath=str(paths[2]))
+    keyed = [g for g in empty_scene.multigenre_sky.genres if g.coverage_source == "KEYS"]
+    assert len(keyed) == 7 and all(k.image is not None and k.image.size[0] > 0 for g in keyed for k in g.coverage_keys)
+
+
+def _painted_scene(blender, scene):
+    """Quickstart, plus a painted and a keyed genre, a terrain mesh and the sun from a place and date."""
+    assert blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "quickstart.toml")) == {"FINISHED"}
+    s = scene.multigenre_sky
+    rng = np.random.default_rng(3)
+    images = []
+    for n in range(3):
+        img = blender.data.images.new(f"painted {n}", 24, 16, float_buffer=True, is_data=True)
+        px = np.zeros((16, 24, 4), np.float32)
+        px[..., 0] = rng.random((16, 24))
+        img.pixels.foreach_set(px.ravel())
+        images.append(img)
+    blender.ops.multigenre.add_genre(genre="altocumulus")
+    g = s.genres[-1]
+    g.coverage_source, g.coverage_image, g.map_outside = "IMAGE", images[0], "WRAP"
+    g.use_map_extent, g.map_extent_x, g.map_extent_y = True, (-9000.0, 9000.0), (-7000.0, 7000.0)
+    blender.ops.multigenre.add_genre(genre="cirrus")
+    g = s.genres[-1]
+    g.coverage_source, g.interpolation = "KEYS", "SMOOTH"
+    for frame, img in ((1, images[1]), (9, images[2])):
+        key = g.coverage_keys.add()
+        key.frame, key.image = frame, img
+    blender.ops.mesh.primitive_grid_add(x_subdivisions=8, y_subdivisions=8, size=20000.0)
+    terrain = blender.context.active_object
+    for v in terrain.data.vertices:
+        v.co.z = 300.0 * math.exp(-(v.co.x ** 2 + v.co.y ** 2) / 4.0e7)
+    s.terrain_object = terrain
+    s.latitude, s.longitude, s.date, s.utc_offset = math.radians(45.5), math.radians(6.0), (2026, 9, 1), 2.0
+    s.use_sun_position = True
+    return s
+
+
+def test_a_saved_sky_file_loads_back_as_the_same_sky(blender, empty_scene, tmp_path):
+    from addon.core import maps
+    from addon.core import sky as sky_mod
+    bridge = _module("addon.blender.sky_bridge")
+    s = _painted_scene(blender, empty_scene)
+    before = bridge.to_sky(s, scene=empty_scene)
+    first = tmp_path / "one" / "painted.toml"
+    assert blender.ops.multigenre.save_sky(filepath=str(first)) == {"FINISHED"}
+    saved = sky_mod.load(first)
+    assert saved.seed == before.seed and vars(saved.domain) == vars(before.domain)
+    assert vars(saved.sun.place) == vars(before.sun.place)         # (two module copies: compare fields)
+    for a, b in zip(before.genres, saved.genres, strict=True):
+        assert (a.key, a.density) == (b.key, b.density) and a.params == pytest.approx(b.params, rel=1e-6)
+        assert a.coverage.source in ("array", "keys", "constant", "procedural")
+    painted = saved.layer("altocumulus").coverage
+    assert (painted.source, painted.outside, painted.extent_x) == ("image", "wrap", (-9000.0, 9000.0))
+    np.testing.assert_allclose(maps.read_image(painted.image), before.layer("altocumulus").coverage.array,
+                               atol=1 / 65535)
+    keys = saved.layer("cirrus").coverage
+    assert [k.frame for k in keys.keys] == [1, 9] and keys.interpolation == "smooth"
+    heights = maps.read_image(saved.terrain.image) * np.ptp(saved.terrain.height_range) + saved.terrain.height_range[0]
+    np.testing.assert_allclose(heights, before.terrain.array, atol=np.ptp(saved.terrain.height_range) / 65535 + 1e-6)
+    assert saved.camera.position == pytest.approx(tuple(empty_scene.camera.matrix_world.translation), abs=1e-3)
+    assert saved.render.exposure_ev == pytest.approx(0.0, abs=1e-6)
+    # Loading the saved file and saving again writes the same sky file and the same maps.
+    assert blender.ops.multigenre.load_sky(filepath=str(first)) == {"FINISHED"}
+    s.terrain_object = empty_scene.multigenre_sky.terrain_object        # a file's terrain is an image
+    second = tmp_path / "two" / "painted.toml"
+    assert blender.ops.multigenre.save_sky(filepath=str(second)) == {"FINISHED"}
+    assert first.read_text() == second.read_text()
+    for png in (first.parent / "painted_maps").iterdir():
+        assert png.read_bytes() == (second.parent / "painted_maps" / png.name).read_bytes(), png.name
+    s.use_sun_position = False
+
+
+def test_save_sky_file_refuses_what_would_not_load(blender, empty_scene, tmp_path):
+    clouds = _module("")
+    s = _painted_scene(blender, empty_scene)
+    s.genres[-1].coverage_keys[1].image = None
+    with pytest.raises(clouds.Error, match="the key at frame 9 has no image"):
+        clouds.save_sky(tmp_path / "bad.toml")
+    with pytest.raises(clouds.Error, match="ends in .toml"):
+        clouds.save_sky(tmp_path / "bad.txt")
+    assert not list(tmp_path.iterdir())
+    s.use_sun_position = False
+
+
+def test_the_api_raises_the_add_ons_message(blender, empty_scene, tmp_path):
+    clouds = _module("")
+    assert clouds.__version__ == _module("addon").version()
+    with pytest.raises(clouds.Error, match="sky file not found"):
+        clouds.load_sky(tmp_path / "missing.toml")
+    empty_scene.multigenre_sky.genres.clear()
+    with pytest.raises(clouds.Error, match="Nothing to bake"):
+        clouds.bake(tmp_path / "sky.vdb")
+    settings = clouds.load_sky(REPO / "examples" / "genres" / "stratus.toml", setup_scene=False)
+    assert [g.genre for g in settings.genres] == ["stratus"]
+    settings.voxel_size = 400.0
+    written = clouds.bake(tmp_path / "sky.vdb")
+    assert written == [str(tmp_path / "sky.vdb")] and (tmp_path / "sky.vdb").stat().st_size > 0
+
+
+SMALL_SKY = ('[domain]\nx = [-600.0, 600.0]\ny = [-600.0, 600.0]\nz = [0.0, 1500.0]\nvoxel_size = 50.0\n'
+             '[genres.stratus]\ncoverage = 1.0\n')
+
+
+def test_a_headless_operator_bake_prints_its_progress_on_stderr(tmp_path):
+    code = ("import os, sys\nsys.path.insert(0, sys.argv[1])\nimport bpy, dev\n"
+            "dev.link_checkout_as_extension(bpy, os.environ['BLENDER_USER_RESOURCES'])\n"
+            "bpy.ops.multigenre.load_sky(filepath=sys.argv[2], setup_scene=False)\n"
+            "s = bpy.context.scene.multigenre_sky\ns.voxel_size, s.output_path = 400.0, sys.argv[3]\n"
+            "assert bpy.ops.multigenre.bake() == {'FINISHED'}\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(REPO), str(REPO / "examples" / "genres" / "stratus.toml"),
+                           str(tmp_path / "sky.vdb")], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "baking 100.0%  frame 1: stratus: 25/25 bricks" in proc.stderr        # the command line's line
+
+
+def test_the_command_line_is_a_blender_command_with_a_version(blender, capsys, tmp_path):
+    registration = _module("addon.blender.registration")
+    assert registration._cli_handle                                  # registered as blender -c multigenre_clouds
+    assert registration.run_command_line(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"Multigenre Clouds {_module('addon').version()}"
+    sky = tmp_path / "sky.toml"
+    sky.write_text(SMALL_SKY)
+    assert registration.run_command_line(["bake", str(sky), "-o", str(tmp_path / "cli.vdb"), "-q"]) == 0
+    assert (tmp_path / "cli.vdb").stat().st_size > 0
+    assert registration.run_command_line(["bake", str(sky)]) == 2                         # no -o: usage error
+    assert "blender -c multigenre_clouds bake" in capsys.readouterr().err
+    proc = subprocess.run([sys.executable, "-m", "addon", "--version"], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"Multigenre Clouds {_module('addon').version()}"
+
+
+def test_export_vdb_writes_for_other_tools_and_leaves_the_sky_object(blender, empty_scene, tmp_path):
+    from addon.core import bundled
+    s = empty_scene.multigenre_sky
+    blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "genres" / "stratus.toml"), setup_scene=False)
+    s.voxel_size, s.volume_object, s.wind = 400.0, None, (3.0, 4.0)
+    path = tmp_path / "for_houdini.vdb"
+    assert blender.ops.multigenre.export_vdb(filepath=str(path), density_max=1.0, units="cm",
+                                             velocity=True) == {"FINISHED"}
+    grids, meta = bundled.openvdb().readAll(str(path))
+    by_name = {g.name: g for g in grids}
+    assert set(by_name) == {"density", "mu", "velocity"} and meta["units"] == "cm"
+    assert by_name["density"].evalMinMax()[1] == pytest.approx(1.0, rel=1e-6)
+    assert by_name["velocity"].evalMinMax()[1] == pytest.approx((300.0, 400.0, 0.0), rel=1e-5)     # cm/s
+    assert s.volume_object is None                            # the sky's own Volume object is not touched
+
+
+def test_the_command_line_bakes_for_other_tools(tmp_path):
+    from addon import cli
+    from addon.core import bundled
+    sky = tmp_path / "sky.toml"
+    sky.write_text(SMALL_SKY + '[wind]\nvelocity = [5.0, 0.0]\n[export]\nunits = "cm"\n')
+    assert cli.main(["bake", str(sky), "-o", str(tmp_path / "a.vdb"), "-q", "--velocity", "--density-max", "2"]) == 0
+    grids, meta = bundled.openvdb().readAll(str(tmp_path / "a.vdb"))
+    assert {g.name for g in grids} == {"density", "mu", "velocity"}
+    assert (meta["units"], meta["density_units"]) == ("cm", "normalised")          # units from the sky file
+    assert max(g.evalMinMax()[1] for g in grids if g.name == "density") == pytest.approx(2.0, rel=1e-6)
+    assert cli.main(["bake", str(sky), "-o", str(tmp_path / "b.vdb"), "--density-max", "-1"]) == 2
