@@ -3,6 +3,7 @@ import argparse
 import contextlib
 import shutil
 import sys
+import time
 from pathlib import Path
 
 from .core import atomic, sequence
@@ -38,6 +39,22 @@ def _frames(args, sky):
     return list(frames)
 
 
+def _first_compile_notice():
+    from .core import warm_up
+    text = warm_up.notice()
+    if text:
+        print(f"note: {text}", file=sys.stderr)
+
+
+def _compile(args):
+    from .core import warm_up
+    _first_compile_notice()
+    t0 = time.perf_counter()
+    warm_up.run(None if args.quiet else lambda what: print(f"compiling: {what}", file=sys.stderr))
+    print(f"kernels ready in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
 def _bake(args):
     sky = sky_mod.load(args.sky)
     if not sky.genres:
@@ -48,6 +65,7 @@ def _bake(args):
     sky.export = sky_mod.Export(density_max=e.density_max if args.density_max is None else args.density_max,
                                 units=args.units or e.units, velocity=e.velocity or args.velocity)
     frames = _frames(args, sky)
+    _first_compile_notice()
     progress = ProgressLine(sys.stderr) if not args.quiet else None
 
     def report(frame, path, result):
@@ -78,6 +96,7 @@ def _render(args):
     from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering).check()
     if args.cluster is not None or args.scheduler is not None:
         return _render_on_cluster(args, job)
+    _first_compile_notice()
     stamp = job.stamp()
     records = frames_mod.render_chunk(job, list(job.frames), stamp, on_frame=lambda r: _report(r, args, sky),
                                       progress=None if args.quiet else _FrameProgress())
@@ -219,6 +238,11 @@ def parser(prog="python -m addon"):
                         f"outputs, so that a task reuses the parts other tasks baked (removed at the end)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     r.set_defaults(run=_render)
+    c = sub.add_parser("compile", help="compile the kernels ahead of the first bake and render (about 90 s once)",
+                       description="Compile every kernel a bake and a render use into the kernel cache, so that "
+                                   "the first bake and render after an install or update do not wait for it.")
+    c.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    c.set_defaults(run=_compile)
     return p
 
 
@@ -242,7 +266,7 @@ def main(argv=None, prog="python -m addon"):
             and args.scheduler is None:
         print("error: --share-parts and --chunk need --cluster or --scheduler", file=sys.stderr)
         return 2
-    if args.frames is not None:
+    if getattr(args, "frames", None) is not None:
         try:
             frames = sequence.parse_frames(args.frames)
             sequence.frame_path(args.output, frames[0], len(frames))

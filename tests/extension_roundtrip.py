@@ -35,7 +35,9 @@ report["version"] = clouds.__version__
 front = Path(repo.directory) / "multigenre_clouds" / "examples" / "cold_front" / "cold_front.toml"
 report["preset_genres"] = len(clouds.load_sky(front).genres)      # a shipped preset, with its maps
 
-report["kernel_cache"] = numba.config.CACHE_DIR
+report["kernel_cache"] = str(__import__(module + ".addon.core", fromlist=["_"]).KERNEL_CACHE)
+report["numba_cache_dir"] = numba.config.CACHE_DIR           # numba's own setting, which other add-ons share
+report["kernel_files"] = len(list(Path(report["kernel_cache"]).rglob("*.nbi")))
 report["user_resources"] = os.environ["BLENDER_USER_RESOURCES"]
 bpy.ops.preferences.addon_disable(module=module)
 report["disabled"] = module not in bpy.context.preferences.addons

@@ -15,7 +15,7 @@ import dev  # noqa: E402
 
 # Blender's platform names and the wheel platform tags that belong to them.
 PLATFORM_TAGS = {"linux_x64": "x86_64", "linux_arm64": "aarch64", "windows_x64": "win_amd64",
-                 "macos_arm64": "macosx_12_0_arm64"}
+                 "macos_arm64": "macosx_12_0_arm64", "macos_x64": "macosx_10_15_x86_64"}
 
 
 @pytest.fixture(scope="module")
@@ -76,5 +76,6 @@ def test_zip_installs_runs_and_uninstalls(extension_zip, tmp_path):
     cache = Path(report["kernel_cache"]).resolve()
     assert cache.is_relative_to(Path(report["user_resources"]).resolve() / "extensions"), cache
     assert "multigenre_clouds" in cache.parts
+    assert report["kernel_files"] > 0 and not report["numba_cache_dir"]     # numba's own setting left alone
     assert report["disabled"] and not report["settings_left"] and report["classes_left"] == []
     assert not report["files_left"]

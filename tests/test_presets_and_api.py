@@ -180,3 +180,62 @@ def test_the_command_line_bakes_for_other_tools(tmp_path):
     assert (meta["units"], meta["density_units"]) == ("cm", "normalised")          # units from the sky file
     assert max(g.evalMinMax()[1] for g in grids if g.name == "density") == pytest.approx(2.0, rel=1e-6)
     assert cli.main(["bake", str(sky), "-o", str(tmp_path / "b.vdb"), "--density-max", "-1"]) == 2
+
+
+def test_sky_as_world_lights_cycles_with_the_engines_sky_in_every_direction(blender, empty_scene, tmp_path):
+    from addon.core import bundled
+    from addon.core import sky as sky_mod
+    ws = _module("addon.blender.world_setup")
+    assert blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "quickstart.toml")) == {"FINISHED"}
+    path = tmp_path / "world.exr"
+    assert blender.ops.multigenre.sky_as_world(filepath=str(path), width=256, quality="DRAFT") == {"FINISHED"}
+    world = empty_scene.world
+    texture = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeTexEnvironment")
+    assert texture.image.filepath == str(path) and blender.data.objects["Multigenre Sun"].type == "LIGHT"
+    inp = bundled.openimageio().ImageInput.open(str(path))
+    picture = np.asarray(inp.read_image(0, 0, 0, 3, "float"))
+    inp.close()
+    height, width = picture.shape[:2]
+
+    def engine(direction):
+        """The picture's radiance in a world direction, read with Blender's equirectangular layout."""
+        x, y, z = direction
+        u = 0.5 - math.atan2(y, x) / (2 * math.pi)
+        v = 0.5 + math.atan2(z, math.hypot(x, y)) / math.pi
+        return ws.luminance(picture[int((1 - v) * height), int(u * width) % width])
+
+    seen = {}
+    for azimuth in (120.0, 60.0, 210.0, 300.0):           # the sun is at azimuth 120 in the quickstart
+        for elevation in (8.0, 50.0):
+            d = sky_mod.Sun(elevation, azimuth).direction()
+            cycles = ws.luminance(ws.render_world_radiance(world, d))
+            seen[azimuth, elevation] = cycles
+            assert cycles == pytest.approx(engine(d), rel=0.08), (azimuth, elevation)
+    assert seen[120.0, 8.0] > 1.3 * seen[300.0, 8.0]          # brightest towards the sun: not mirrored
+
+
+def test_the_first_compile_is_announced_and_can_be_done_ahead(monkeypatch, tmp_path, capsys):
+    import addon.core
+    from addon import cli
+    from addon.core import warm_up
+    assert cli.main(["compile", "-q"]) == 0 and warm_up.notice() is None       # every kernel is in the cache
+    assert "kernels ready" in capsys.readouterr().err
+    monkeypatch.setattr(addon.core, "KERNEL_CACHE", tmp_path / "empty")      # as after an install or update
+    assert warm_up.notice() == warm_up.NOTICE
+    sky = tmp_path / "sky.toml"
+    sky.write_text(SMALL_SKY)
+    assert cli.main(["bake", str(sky), "-o", str(tmp_path / "a.vdb"), "-q"]) == 0
+    assert f"note: {warm_up.NOTICE}" in capsys.readouterr().err
+
+
+def test_the_engine_respects_blenders_render_threads(blender, empty_scene):
+    import numba
+    final = _module("addon.blender.engine.final")
+    before = numba.get_num_threads()
+    empty_scene.render.threads_mode, empty_scene.render.threads = "FIXED", 1
+    with final.render_threads(empty_scene) as threads:
+        assert threads == 1 == numba.get_num_threads()
+    assert numba.get_num_threads() == before
+    empty_scene.render.threads_mode = "AUTO"
+    with final.render_threads(empty_scene) as threads:
+        assert threads == before

@@ -11,7 +11,7 @@ from ..cli import ProgressLine
 from ..core import bake as bake_mod
 from ..core import sequence
 from ..core import sky as sky_mod
-from . import coverage_ops, node_sky, scene_setup, sky_bridge, volume
+from . import coverage_ops, first_run, node_sky, scene_setup, sky_bridge, volume
 
 
 @dataclass
@@ -201,6 +201,8 @@ class _Bake:
         if prepared is None:
             return {"CANCELLED"}
         skies, pattern = prepared
+        if first_run.notice():
+            self.report({"INFO"}, first_run.notice().capitalize())
         wm = context.window_manager
         wm.progress_begin(0, 100)
         line = ProgressLine(sys.stderr) if bpy.app.background else None     # headless: as the command line
@@ -229,6 +231,8 @@ class _Bake:
         if prepared is None:
             return {"CANCELLED"}
         self._skies, self._pattern = prepared
+        if first_run.notice():
+            self.report({"INFO"}, first_run.notice().capitalize())
         self._cancel = threading.Event()
         self._state = {"fraction": 0.0, "result": None, "error": None}
 

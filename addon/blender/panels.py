@@ -144,6 +144,7 @@ class MULTIGENRE_PT_sky_bake(_SkySubPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("multigenre.bake", icon="RENDER_STILL").frames = "CURRENT"
         row.operator("multigenre.bake", text="Bake Frame Range", icon="RENDER_ANIMATION").frames = "RANGE"
+        layout.operator("multigenre.export_vdb", text="Export VDB…", icon="EXPORT")
 
 
 class MULTIGENRE_PT_sky_nodes(_SkySubPanel, bpy.types.Panel):
@@ -156,7 +157,9 @@ class MULTIGENRE_PT_sky_nodes(_SkySubPanel, bpy.types.Panel):
         if s.node_sky_object is not None:
             op = row.operator("multigenre.bake", text="Bake Node Sky", icon="RENDER_STILL")
             op.frames, op.source = "CURRENT", "NODES"
-        layout.operator("multigenre.setup_world", icon="WORLD")
+        row = layout.row(align=True)
+        row.operator("multigenre.setup_world", icon="WORLD")
+        row.operator("multigenre.sky_as_world", icon="IMAGE_RGB_ALPHA")
         col = layout.column(align=True)
         col.label(text="Node groups as assets: add the add-on's node_groups")
         col.label(text="folder in Preferences > File Paths > Asset Libraries")

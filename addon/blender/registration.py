@@ -4,6 +4,7 @@ import bpy
 from . import (
     coverage_ops,
     engine,
+    first_run,
     node_sky,
     operators,
     panels,
@@ -12,15 +13,17 @@ from . import (
     render_panels,
     render_properties,
     sky_file,
+    sky_world,
     sun_position,
     versioning,
     world_setup,
 )
 
 _CLASSES = (*properties.classes, *render_properties.classes, *operators.classes, *coverage_ops.classes,
-            *node_sky.classes, *world_setup.classes, *sky_file.classes, *presets.classes, *panels.classes,
-            *render_panels.classes, *engine.classes)
-_MODULES = (properties, render_properties, render_panels, coverage_ops, sun_position, versioning, presets)
+            *node_sky.classes, *world_setup.classes, *sky_file.classes, *sky_world.classes, *presets.classes,
+            *panels.classes, *render_panels.classes, *engine.classes)
+_MODULES = (properties, render_properties, render_panels, coverage_ops, sun_position, versioning, presets,
+            first_run)
 CLI_COMMAND = "multigenre_clouds"           # blender -c multigenre_clouds bake|render ...
 _cli_handle = []
 

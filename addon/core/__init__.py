@@ -6,7 +6,8 @@ name and the same files are imported as ``addon.core`` (command line, tests)
 and as ``bl_ext.<repo>.multigenre_clouds.addon.core`` (inside Blender), and by
 a digest of the core's sources: numba's index pickles the kernels' record
 types, and an index written by another version of a record cannot be read.
-Set MULTIGENRE_CACHE_DIR to move it.
+Set MULTIGENRE_CACHE_DIR to move it.  Only this package's kernels go there (a cache locator of its own):
+``numba.config.CACHE_DIR``, which other add-ons in Blender's Python share, is left alone.
 """
 from __future__ import annotations
 
@@ -14,9 +15,10 @@ import hashlib
 import os
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-import numba
+from numba.core import caching
 
 
 def cache_root() -> Path:
@@ -47,4 +49,35 @@ def _kernel_cache() -> Path:
     return folder
 
 
-numba.config.CACHE_DIR = str(_kernel_cache())
+KERNEL_CACHE = _kernel_cache()
+
+
+def kernels_compiled() -> bool:
+    """Whether this version's kernels are in the cache (else the first bake and render compile them)."""
+    return KERNEL_CACHE.is_dir() and any(KERNEL_CACHE.rglob("*.nbi"))
+
+
+class _KernelCacheLocator(caching.UserProvidedCacheLocator):
+    """Where numba caches this package's kernels, and only these."""
+
+    def __init__(self, py_func: Callable, py_file: str) -> None:
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = os.path.join(str(KERNEL_CACHE), self.get_suitable_cache_subpath(py_file))
+
+    @classmethod
+    def from_function(cls, py_func: Callable, py_file: str) -> _KernelCacheLocator | None:
+        if not (getattr(py_func, "__module__", None) or "").startswith(__name__ + "."):
+            return None
+        return super(caching.UserProvidedCacheLocator, cls).from_function(py_func, py_file)
+
+
+def _use_kernel_cache() -> None:
+    """First among numba's locators; one of an earlier import of this package (a reload) is replaced."""
+    locators = caching.CacheImpl._locator_classes
+    locators[:] = [c for c in locators if not (c.__name__ == _KernelCacheLocator.__name__
+                                                and c.__module__ == __name__)]
+    locators.insert(0, _KernelCacheLocator)
+
+
+_use_kernel_cache()

@@ -1,9 +1,12 @@
 """Final renders (F12, animation, headless): bands of rows, written into the render result as they finish."""
+import contextlib
 import traceback
 
+import numba
 import numpy as np
 
 from ...core.render import renderer as R
+from .. import first_run
 from . import export
 
 PASSES = (("Cloud Transmittance", 1, "X", "VALUE"), ("Depth", 1, "Z", "VALUE"))
@@ -21,6 +24,20 @@ def _fail(engine, exc):
     message = str(exc) if isinstance(exc, ValueError) else f"the render failed: {type(exc).__name__}: {exc}"
     engine.report({"ERROR"}, message)
     engine.error_set(message)
+
+
+@contextlib.contextmanager
+def render_threads(scene):
+    """Blender's render thread setting (Render Properties > Performance > Threads): Fixed N runs the kernels on
+    N threads (at most the cores numba started with); Auto-detect on all of them."""
+    before = numba.get_num_threads()
+    r = scene.render
+    if r.threads_mode == "FIXED":
+        numba.set_num_threads(max(1, min(r.threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield numba.get_num_threads()
+    finally:
+        numba.set_num_threads(before)
 
 
 def render(engine, depsgraph):
@@ -57,9 +74,14 @@ def render(engine, depsgraph):
         engine.update_progress(fraction)
         engine.update_stats("", f"Multigenre Clouds | {fraction * 100:.0f}%")
 
+    notice = first_run.notice()
+    if notice:
+        engine.report({"INFO"}, notice.capitalize())
+        engine.update_stats("", f"Multigenre Clouds | {notice}")
     try:
-        out = R.render(render_scene, settings, width, height, progress=progress, should_cancel=engine.test_break,
-                       tile_rows=32, on_tile=on_tile)
+        with render_threads(scene):
+            out = R.render(render_scene, settings, width, height, progress=progress,
+                           should_cancel=engine.test_break, tile_rows=32, on_tile=on_tile)
     except Exception as exc:
         _fail(engine, exc)
         return
