@@ -24,8 +24,22 @@ def test_the_add_sky_menu_loads_every_shipped_preset(blender, empty_scene):
         sky = sky_mod.load(path)
         assert [g.genre for g in empty_scene.multigenre_sky.genres] == [g.genre for g in sky.genres], path
     blender.ops.multigenre.load_sky(filepath=str(paths[2]))
-    keyed = [g for g in empty_scene.multigenre_sky.genres if g.coverage_source == "KEYS"]
+    s = empty_scene.multigenre_sky
+    keyed = [g for g in s.genres if g.coverage_source == "KEYS"]
     assert len(keyed) == 7 and all(k.image is not None and k.image.size[0] > 0 for g in keyed for k in g.coverage_keys)
+    # The front's terrain image becomes a mesh, which the bake follows as it follows any terrain mesh.
+    bridge = _module("addon.blender.sky_bridge")
+    front = sky_mod.load(paths[2])
+    assert s.terrain_object.name == "Multigenre Terrain" and s.terrain_filter_radius == front.terrain.filter_radius_m
+    from addon.core import maps
+    meshed = bridge.to_sky(s, scene=empty_scene).terrain.array        # rays cast down at cell centres
+    (x0, x1), (y0, y1) = front.domain.x, front.domain.y
+    rows, cols = meshed.shape
+    xs = x0 + (np.arange(cols) + 0.5) / cols * (x1 - x0)
+    ys = y1 - (np.arange(rows) + 0.5) / rows * (y1 - y0)
+    image = maps.sample_map(front.terrain.height_map(), front.domain.x, front.domain.y, xs, ys).T
+    relief = np.ptp(image)
+    assert abs(meshed.mean() - image.mean()) < 0.01 * relief and np.abs(meshed - image).max() < 0.1 * relief
 
 
 def _painted_scene(blender, scene):
@@ -84,14 +98,24 @@ def test_a_saved_sky_file_loads_back_as_the_same_sky(blender, empty_scene, tmp_p
     np.testing.assert_allclose(heights, before.terrain.array, atol=np.ptp(saved.terrain.height_range) / 65535 + 1e-6)
     assert saved.camera.position == pytest.approx(tuple(empty_scene.camera.matrix_world.translation), abs=1e-3)
     assert saved.render.exposure_ev == pytest.approx(0.0, abs=1e-6)
-    # Loading the saved file and saving again writes the same sky file and the same maps.
+    # Loading the saved file and saving again writes the same sky file and the same coverage maps; the terrain
+    # comes back through a mesh made from its image (Blender reads terrain from meshes), so within 1 % of relief.
+    import tomllib
     assert blender.ops.multigenre.load_sky(filepath=str(first)) == {"FINISHED"}
-    s.terrain_object = empty_scene.multigenre_sky.terrain_object        # a file's terrain is an image
+    assert s.terrain_object.name == "Multigenre Terrain"
     second = tmp_path / "two" / "painted.toml"
     assert blender.ops.multigenre.save_sky(filepath=str(second)) == {"FINISHED"}
-    assert first.read_text() == second.read_text()
+    one, two = (tomllib.loads(p.read_text()) for p in (first, second))
+    terrain_one, terrain_two = one.pop("terrain"), two.pop("terrain")
+    assert one == two and terrain_one["image"] == terrain_two["image"]
+    relief = np.ptp(heights)
+    assert terrain_two["height_range"] == pytest.approx(terrain_one["height_range"], abs=0.01 * relief)
     for png in (first.parent / "painted_maps").iterdir():
-        assert png.read_bytes() == (second.parent / "painted_maps" / png.name).read_bytes(), png.name
+        if png.name != "terrain.png":
+            assert png.read_bytes() == (second.parent / "painted_maps" / png.name).read_bytes(), png.name
+    again = maps.read_image(second.parent / "painted_maps" / "terrain.png") * np.ptp(terrain_two["height_range"]) \
+        + terrain_two["height_range"][0]
+    assert np.abs(again - heights).max() < 0.01 * relief
     s.use_sun_position = False
 
 
@@ -239,3 +263,70 @@ def test_the_engine_respects_blenders_render_threads(blender, empty_scene):
     empty_scene.render.threads_mode = "AUTO"
     with final.render_threads(empty_scene) as threads:
         assert threads == before
+
+
+class _Layout:
+    """Stands in for a panel's UILayout (no drawing headless): checks every property, operator, menu and list
+    a panel names exists, and records the properties shown."""
+
+    def __init__(self, shown):
+        self.shown, self.use_property_split, self.enabled = shown, False, True
+
+    def row(self, **kw):
+        return _Layout(self.shown)
+
+    column = box = row
+
+    def prop(self, data, name, **kw):
+        assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name!r}"
+        self.shown.append(name)
+
+    def operator(self, idname, **kw):
+        import bpy
+        module, name = idname.split(".")
+        getattr(getattr(bpy.ops, module), name).get_rna_type()           # KeyError for an unknown operator
+        return type("OperatorProperties", (), {})()
+
+    def operator_menu_enum(self, idname, prop, **kw):
+        return self.operator(idname)
+
+    def menu(self, idname, **kw):
+        import bpy
+        assert hasattr(bpy.types, idname), idname
+
+    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kw):
+        import bpy
+        assert hasattr(bpy.types, list_type) and prop in data.bl_rna.properties
+        assert active_prop in active_data.bl_rna.properties
+
+    def template_ID(self, data, prop, new="", open="", **kw):
+        assert prop in data.bl_rna.properties
+        self.shown.append(prop)
+        for idname in (new, open):
+            if idname:
+                self.operator(idname)
+
+    def label(self, **kw):
+        pass
+
+
+def test_every_sidebar_panel_and_menu_draws_with_what_exists(blender, empty_scene):
+    import types
+    panels = _module("addon.blender.panels")
+    presets = _module("addon.blender.presets")
+    render_panel = _module("addon.blender.render_panels").MULTIGENRE_PT_render
+    s = _painted_scene(blender, empty_scene)
+    shown = []
+    for sun_position in (True, False):
+        s.use_sun_position = sun_position
+        for active in range(len(s.genres)):           # constant, procedural, image and keyed coverage
+            s.active_genre = active
+            for cls in [c for c in panels.classes if issubclass(c, blender.types.Panel)] + list(presets.classes) \
+                    + [render_panel]:
+                fake = types.SimpleNamespace(layout=_Layout(shown), _draw_genre=getattr(cls, "_draw_genre", None))
+                fake.draw_settings = types.MethodType(cls.draw_settings, fake) if hasattr(cls, "draw_settings") \
+                    else None
+                cls.draw(fake, types.SimpleNamespace(scene=empty_scene))
+    assert {"latitude", "date", "sun_elevation", "coverage_image", "interpolation", "output_path",
+            "scattering"} <= set(shown)
+    s.use_sun_position = False

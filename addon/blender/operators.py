@@ -11,7 +11,7 @@ from ..cli import ProgressLine
 from ..core import bake as bake_mod
 from ..core import sequence
 from ..core import sky as sky_mod
-from . import coverage_ops, first_run, node_sky, scene_setup, sky_bridge, volume
+from . import coverage_ops, first_run, node_sky, scene_setup, sky_bridge, terrain_mesh, volume
 
 
 @dataclass
@@ -53,7 +53,19 @@ class MULTIGENRE_OT_load_sky(bpy.types.Operator):
         except sky_mod.SkyFileError as exc:
             report_error(self, str(exc))
             return {"CANCELLED"}
-        sky_bridge.from_sky(sky, context.scene.multigenre_sky, coverage_ops.load_image)
+        settings = context.scene.multigenre_sky
+        sky_bridge.from_sky(sky, settings, coverage_ops.load_image)
+        if sky.terrain.source == "image":
+            try:
+                heights = sky.terrain.height_map()
+            except ValueError as exc:
+                report_error(self, str(exc))
+                return {"CANCELLED"}
+            settings.terrain_object = terrain_mesh.from_height_map(context.scene, heights, sky.domain,
+                                                                   context.scene.unit_settings.scale_length)
+            settings.terrain_filter_radius = sky.terrain.filter_radius_m
+        else:
+            settings.terrain_object = None
         if sky.animation.frame_end > sky.animation.frame_start:
             context.scene.frame_start, context.scene.frame_end = sky.animation.frame_start, sky.animation.frame_end
         if self.setup_scene:
