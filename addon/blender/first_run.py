@@ -5,6 +5,7 @@ Enabling the extension in Blender's interface with an empty kernel cache starts 
 compiling them.  Background Blenders (farms, scripts) do not start one: ``python -m addon compile`` or
 ``blender -c multigenre_clouds compile`` does it there."""
 import subprocess
+import sys
 
 import bpy
 
@@ -14,8 +15,20 @@ _started = []
 
 
 def notice():
-    """The first-compile notice, or None once this version's kernels are cached."""
-    return warm_up.notice()
+    """The first-compile notice as a sentence, or None once this version's kernels are cached."""
+    text = warm_up.notice()
+    return text[:1].upper() + text[1:] if text else None
+
+
+def announce(report):
+    """Say, before the wait, that the kernels are compiling: ``report`` (an operator's or the engine's), and on
+    stderr in a background Blender, where reports are printed only when the operator ends."""
+    text = notice()
+    if text:
+        report({"INFO"}, text)
+        if bpy.app.background:
+            print(f"note: {text}", file=sys.stderr, flush=True)
+    return text
 
 
 def start_background_compile():

@@ -213,8 +213,7 @@ class _Bake:
         if prepared is None:
             return {"CANCELLED"}
         skies, pattern = prepared
-        if first_run.notice():
-            self.report({"INFO"}, first_run.notice().capitalize())
+        first_run.announce(self.report)
         wm = context.window_manager
         wm.progress_begin(0, 100)
         line = ProgressLine(sys.stderr) if bpy.app.background else None     # headless: as the command line
@@ -243,8 +242,7 @@ class _Bake:
         if prepared is None:
             return {"CANCELLED"}
         self._skies, self._pattern = prepared
-        if first_run.notice():
-            self.report({"INFO"}, first_run.notice().capitalize())
+        first_run.announce(self.report)
         self._cancel = threading.Event()
         self._state = {"fraction": 0.0, "result": None, "error": None}
 

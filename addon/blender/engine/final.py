@@ -74,9 +74,8 @@ def render(engine, depsgraph):
         engine.update_progress(fraction)
         engine.update_stats("", f"Multigenre Clouds | {fraction * 100:.0f}%")
 
-    notice = first_run.notice()
+    notice = first_run.announce(engine.report)
     if notice:
-        engine.report({"INFO"}, notice.capitalize())
         engine.update_stats("", f"Multigenre Clouds | {notice}")
     try:
         with render_threads(scene):
