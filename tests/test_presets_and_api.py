@@ -334,10 +334,12 @@ def test_every_sidebar_panel_and_menu_draws_with_what_exists(blender, empty_scen
 
 def test_blender_says_the_kernels_compile_before_the_wait(blender, empty_scene, monkeypatch, tmp_path, capfd):
     core = _module("addon.core")
-    monkeypatch.setattr(core, "KERNEL_CACHE", tmp_path / "empty")         # as after an install or update
     blender.ops.multigenre.load_sky(filepath=str(REPO / "examples" / "genres" / "stratus.toml"), setup_scene=False)
     s = empty_scene.multigenre_sky
     s.voxel_size, s.output_path = 400.0, str(tmp_path / "sky.vdb")
+    assert blender.ops.multigenre.bake() == {"FINISHED"}       # the kernels loaded (or compiled) into the cache
+    capfd.readouterr()
+    monkeypatch.setattr(core, "KERNEL_CACHE", tmp_path / "empty")         # as after an install or update
     assert blender.ops.multigenre.bake() == {"FINISHED"}
     err = capfd.readouterr().err
     assert "note: Compiling the kernels for this version of Multigenre Clouds, once" in err
