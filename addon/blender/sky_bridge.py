@@ -20,6 +20,12 @@ def image_coverage(image):
     return buf.reshape(h, w, image.channels)[::-1, :, 0].astype(np.float64)
 
 
+def domain(settings):
+    """The settings' domain as a core Domain."""
+    return sky_mod.Domain(x=tuple(settings.x_range), y=tuple(settings.y_range), z=tuple(settings.z_range),
+                          voxel_size=settings.voxel_size)
+
+
 def terrain_heights(obj, domain, metres_per_unit, depsgraph, resolution=256):
     """Heights (m) of a mesh object over the domain, rows top (+y) to bottom, by rays cast straight down.
 

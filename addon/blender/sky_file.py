@@ -9,10 +9,9 @@ from bpy.props import StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..core import sky_writer
-from . import scene_setup, sky_bridge
+from . import scene_setup, sky_bridge, sun_position
 from .engine import export
 from .operators import report_error
-from .sun_position import SUN_NAME
 
 
 def save(scene, path):
@@ -30,7 +29,7 @@ def save(scene, path):
         data["terrain"] = _terrain_table(scene, settings, maps)
     if scene.camera is not None and scene.camera.type == "CAMERA":
         data["camera"] = _camera_table(scene)
-    irradiance = _irradiance()
+    irradiance = sun_position.irradiance()
     data["sun"]["irradiance"] = irradiance
     data["render"] = _render_table(scene, irradiance)
     written = maps.write_all()              # only once every table is made: a refused save writes nothing
@@ -50,12 +49,6 @@ def _shortest(value):
     if isinstance(value, float) and math.isfinite(value) and float(np.float32(value)) == value:
         return float(str(np.float32(value)))
     return value
-
-
-def _irradiance():
-    """The Multigenre Sun's strength (what the engine reads as the irradiance), else 1."""
-    sun = bpy.data.objects.get(SUN_NAME)
-    return sun.data.energy if sun is not None and sun.type == "LIGHT" else 1.0
 
 
 class _MapFolder:
@@ -122,8 +115,9 @@ def _coverage_table(item, maps):
 
 
 def _terrain_table(scene, settings, maps):
-    sky = sky_bridge.to_sky(settings, scene=scene)
-    heights = sky.terrain.array
+    heights = sky_bridge.terrain_heights(settings.terrain_object, sky_bridge.domain(settings),
+                                         scene.unit_settings.scale_length,
+                                         bpy.context.evaluated_depsgraph_get())
     lo, hi = float(heights.min()), float(heights.max())
     hi = hi if hi > lo else lo + 1.0
     return {"source": "image", "image": maps.write("terrain", heights, (lo, hi)), "height_range": [lo, hi],

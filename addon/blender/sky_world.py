@@ -60,13 +60,6 @@ def world_from_image(path):
     return world
 
 
-def output_path(settings, path):
-    """Like a bake's: ``//`` is the .blend's folder, or the extension's folder for a file not yet saved."""
-    if path.startswith("//") and not bpy.data.filepath:
-        return os.path.join(volume.unsaved_folder(), path[2:])
-    return bpy.path.abspath(path)
-
-
 class MULTIGENRE_OT_sky_as_world(bpy.types.Operator):
     bl_description = ("Render the engine's sky, clouds included, from the camera to an equirectangular EXR and "
                       "make it the scene's world, with the sun as the Multigenre Sun light, so Cycles and EEVEE "
@@ -85,7 +78,7 @@ class MULTIGENRE_OT_sky_as_world(bpy.types.Operator):
 
     def execute(self, context):
         scene = context.scene
-        path = output_path(scene.multigenre_sky, self.filepath)
+        path = volume.resolve(self.filepath)
         if not path.lower().endswith(".exr"):
             report_error(self, f"the sky picture is an .exr file, got {os.path.basename(path)}")
             return {"CANCELLED"}
@@ -105,9 +98,7 @@ class MULTIGENRE_OT_sky_as_world(bpy.types.Operator):
         finally:
             scene.multigenre_render.quality = quality
             wm.progress_end()
-        sun = bpy.data.objects.get(sun_position.SUN_NAME)
-        irradiance = sun.data.energy if sun is not None and sun.type == "LIGHT" else 1.0
-        world_setup.sun_object(scene, *sun_position.angles_deg(scene), irradiance)
+        world_setup.sun_object(scene, *sun_position.angles_deg(scene), sun_position.irradiance())
         scene.world = world_from_image(path)
         self.report({"INFO"}, f"World from {path} ({out.stats['seconds']:.1f} s); sun: {sun_position.SUN_NAME}")
         return {"FINISHED"}

@@ -57,6 +57,12 @@ def follow(scene):
         aim(light, Sun(elevation, azimuth).direction())
 
 
+def irradiance():
+    """The Multigenre Sun light's strength (the irradiance above the air, as the engine reads it), else 1."""
+    light = bpy.data.objects.get(SUN_NAME)
+    return light.data.energy if light is not None and light.type == "LIGHT" else 1.0
+
+
 def aim(light, toward_sun):
     """Turn a Sun light so that it shines from ``toward_sun`` (a light shines down its -Z)."""
     light.rotation_mode = "QUATERNION"

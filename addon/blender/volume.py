@@ -29,9 +29,13 @@ def unsaved_folder():
 
 
 def output_path(settings):
-    """Absolute path of the bake output; in an unsaved file a relative ('//') path resolves against
+    """Absolute path of the bake output (see ``resolve``)."""
+    return resolve(settings.output_path)
+
+
+def resolve(path):
+    """An output path made absolute; in an unsaved file a relative ('//') path resolves against
     ``unsaved_folder()``."""
-    path = settings.output_path
     if path.startswith("//") and not bpy.data.filepath:
         return os.path.join(unsaved_folder(), path[2:])
     return bpy.path.abspath(path)

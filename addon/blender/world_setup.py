@@ -101,8 +101,7 @@ def luminance(rgb):
 
 def setup(scene, calibrate=True):
     """Sun light and world for ``scene`` from its sky settings; returns (sun object, world, world strength)."""
-    existing = bpy.data.objects.get(SUN_NAME)
-    irradiance = existing.data.energy if existing is not None and existing.type == "LIGHT" else 1.0
+    irradiance = sun_position.irradiance()
     elevation, azimuth = sun_position.angles_deg(scene)
     sun = sun_object(scene, elevation, azimuth, irradiance)
     world = sky_world(elevation, azimuth, 1.0)

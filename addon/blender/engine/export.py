@@ -110,8 +110,7 @@ def terrain(scene, depsgraph):
     if settings.terrain_object is None:
         return None
     from .. import sky_bridge
-    domain = sky_mod.Domain(x=tuple(settings.x_range), y=tuple(settings.y_range), z=tuple(settings.z_range),
-                            voxel_size=settings.voxel_size)
+    domain = sky_bridge.domain(settings)
     heights = sky_bridge.terrain_heights(settings.terrain_object, domain, metres_per_unit(scene), depsgraph)
     # terrain_heights samples cell centres: the height field's nodes are half a cell inside the domain.
     hx = (domain.x[1] - domain.x[0]) / heights.shape[1] / 2
