@@ -92,7 +92,6 @@ def _render(args):
                               args.width, args.height, args.mode, args.quality, args.scattering, args.procedural,
                               overwrite=args.overwrite or args.frames is None, part_folder=parts)
     frames_mod.check_outputs(job)
-    from_sky.check_memory(sky)
     from_sky.settings(sky, mode=args.mode, quality=args.quality, scattering=args.scattering).check()
     if args.cluster is not None or args.scheduler is not None:
         return _render_on_cluster(args, job)

@@ -45,7 +45,7 @@ def slab(tau: float, voxel: float = 10.0, horizontal: float = 250.0) -> V.CloudV
     s[:, :, 2:nz - 2] = tau / THICKNESS
     m = np.diag([horizontal, horizontal, voxel, 1.0])
     m[:3, 3] = (-horizontal * (n - 1) / 2, -horizontal * (n - 1) / 2, BASE + (0.5 - 2) * voxel)
-    return V.CloudVolume(s, np.ones_like(s), m, "slab")
+    return V.CloudVolume.from_dense(s, np.ones_like(s), m, "slab")
 
 
 def engine(tau: float, elevation: float, below: bool, scattering: str, quality: str,

@@ -189,12 +189,14 @@ def test_bad_vdb_files_are_refused_with_one_line_naming_the_file(tmp_path):
     nan_mu = _vdb_with(tmp_path / "nan_mu.vdb", [("density", "FloatGrid", [((0, 0, 0), 0.1)]),
                                                  ("mu", "FloatGrid", [((0, 0, 0), float("nan"))])])
     far = _vdb_with(tmp_path / "far.vdb", [("density", "FloatGrid", [((0, 0, 0), 0.1), ((5000, 5000, 5000), 0.1)])])
-    assert volumes.from_vdb(good).sigma.shape == (2, 1, 1)
+    assert volumes.from_vdb(good).shape == (2, 1, 1)
+    wide = volumes.from_vdb(far)            # two voxels 5000 apart: read sparse, not as a 5001^3 box
+    assert wide.shape == (5001, 5001, 5001) and wide.active_voxels() == 2 and len(wide.origins) == 2
     for path, reason in ((truncated, "not a readable VDB"), (text, "not a readable VDB"),
-                         (vector, "scalar float grid"), (nan_mu, "NaN"), (far, "crop the volume"),
+                         (vector, "scalar float grid"), (nan_mu, "NaN"), (far, "need about"),
                          (tmp_path / "missing.vdb", "no such VDB file")):
         with pytest.raises(ValueError, match=reason) as info:
-            volumes.from_vdb(path)
+            volumes.from_vdb(path, budget_gb=1e-6 if path == far else 8.0)
         assert str(path) in str(info.value) and "\n" not in str(info.value)
 
 
@@ -279,7 +281,8 @@ def test_grids_of_other_types_are_refused_and_values_out_of_range_are_clipped_wi
     path = _vdb_with(tmp_path / "ranges.vdb", [("density", "FloatGrid", [((0, 0, 0), -0.5), ((1, 0, 0), 0.25)]),
                                                ("mu", "FloatGrid", [((0, 0, 0), 1.5), ((1, 0, 0), 0.5)])])
     v = volumes.from_vdb(path)
-    assert v.sigma[:, 0, 0].tolist() == [0.0, 0.25] and v.mu[:, 0, 0].tolist() == [1.0, 0.5]
+    sigma, mu = v.dense()
+    assert sigma[:, 0, 0].tolist() == [0.0, 0.25] and mu[:, 0, 0].tolist() == [1.0, 0.5]
     assert len(v.warnings) == 2
     assert "1 voxels of the 'density' grid are outside 0 or above (from -0.5" in v.warnings[0]
     assert "1 voxels of the 'mu' grid are outside [0, 1]" in v.warnings[1]
@@ -357,11 +360,10 @@ def test_the_cells_reach_test_never_drops_a_point_of_the_cell():
 
 
 def test_work_beyond_the_memory_budget_is_refused_before_it_is_allocated(tmp_path):
-    """5 km at 0.5 m once ran 72 s and then failed allocating 20 GiB; a sky whose bake fits but whose dense
-    render grids do not was refused only after its bake."""
+    """5 km at 0.5 m once ran 72 s and then failed allocating 20 GiB.  (The renderer holds clouds sparse, as the
+    bake does, so the bake's plan is the check; tests/test_sparse.py measures the renderer's memory.)"""
     import tracemalloc
 
-    from addon.core.render import from_sky
     fine = sky_mod.from_dict({"domain": {"x": [-1000.0, 1000.0], "y": [-1000.0, 1000.0], "z": [0.0, 3000.0],
                                          "voxel_size": 0.5}, "genres": {"cumulus": {"coverage": 1.0}}})
     tracemalloc.start()
@@ -373,12 +375,6 @@ def test_work_beyond_the_memory_budget_is_refused_before_it_is_allocated(tmp_pat
     fine.memory_budget_gb = 1e6                                 # no budget reaches past the machine
     with pytest.raises(bake.BakeRefused, match=r"more than this machine's memory \(\d+\.\d GiB\)"):
         bake.plan(fine)
-    wide = sky_mod.from_dict({"domain": {"x": [-6000.0, 6000.0], "y": [-6000.0, 6000.0], "z": [0.0, 3500.0],
-                                         "voxel_size": 10.0}, "genres": {"cumulus": {"coverage": 0.3}}})
-    with pytest.raises(ValueError, match=r"1200 x 1200 x 350, which the renderer holds dense: about 15.0 GiB"):
-        from_sky.scene(wide)
-    wide.memory_budget_gb = 16.0
-    from_sky.check_memory(wide)
 
 
 def test_a_map_the_wind_carries_out_of_the_domain_is_reported():

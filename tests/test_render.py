@@ -18,7 +18,7 @@ def slab_volume(sigma, z0, depth, dz=2.0, horizontal=20000.0, n_xy=8):
     m = np.diag([horizontal, horizontal, dz, 1.0])
     # Voxel centres at z0 + (k - 2 + 0.5) dz: the trilinear ramps at both faces are centred on z0 and z0 + depth.
     m[:3, 3] = (-horizontal * (n_xy - 1) / 2, -horizontal * (n_xy - 1) / 2, z0 + (0.5 - 2) * dz)
-    return V.CloudVolume(s, np.ones_like(s), m, "slab")
+    return V.CloudVolume.from_dense(s, np.ones_like(s), m, "slab")
 
 
 def clouds_only(scattering="paper", **kw):
@@ -74,7 +74,7 @@ def test_optical_depth_through_a_homogeneous_sphere(impact):
     s = (sigma * np.clip((radius - r) / h + 0.5, 0.0, 1.0)).astype(np.float32)
     m = np.diag([h, h, h, 1.0])
     m[:3, 3] = (c[0], c[0], 5000.0 + c[0])
-    vol = V.CloudVolume(s, np.ones_like(s), m, "sphere")
+    vol = V.CloudVolume.from_dense(s, np.ones_like(s), m, "sphere")
     camera = R.Camera.look_at((-5000.0, impact, 5000.0), (0.0, impact, 5000.0), focal_mm=5000.0)
     _, out = render_centre(vol, camera, R.Sun(45, 0), clouds_only(quality="reference"))
     chord = 2.0 * math.sqrt(radius ** 2 - impact ** 2)
@@ -164,7 +164,7 @@ def _random_clouds(sigma):
     s = (rng.random((24, 24, 12)) * sigma).astype(np.float32)
     m = np.diag([400.0, 400.0, 200.0, 1.0])
     m[:3, 3] = (-4800.0, -4800.0, 800.0)
-    return V.CloudVolume(s, rng.random(s.shape).astype(np.float32), m, "random")
+    return V.CloudVolume.from_dense(s, rng.random(s.shape).astype(np.float32), m, "random")
 
 
 @pytest.mark.parametrize("case", ["sun_below_horizon", "grazing", "camera_at_0m", "camera_at_50km",
@@ -207,7 +207,7 @@ def test_simplified_mode_drops_cloud_shadows_on_the_air():
     m = np.diag([40000.0, 40000.0, 100.0, 1.0])
     m[:3, 3] = (-300000.0, -300000.0, 2000.0)
     scene = R.RenderScene(R.Camera.look_at((0, 0, 100), (0, 1000, 100)), R.Sun(60, 0),
-                          [V.CloudVolume(s, np.ones_like(s), m)])
+                          [V.CloudVolume.from_dense(s, np.ones_like(s), m)])
     paper = {"quality": "draft", "ground": False, "scattering": "paper"}
     full = R.render(scene, R.RenderSettings(mode="full", **paper), 8, 8)
     simple = R.render(scene, R.RenderSettings(mode="simplified", **paper), 8, 8)
@@ -277,5 +277,6 @@ def test_a_homogeneous_box_has_its_exact_optical_depth_along_each_axis(n, axis):
     eye[axis] -= 5000.0
     camera = R.Camera.look_at(tuple(eye), tuple(centre), focal_mm=5000.0)
     settings = clouds_only(quality="reference")
-    out = R.render(R.RenderScene(camera, R.Sun(45.0, 30.0), [V.CloudVolume(s, np.ones_like(s), m)]), settings, 1, 1)
+    volume = V.CloudVolume.from_dense(s, np.ones_like(s), m)
+    out = R.render(R.RenderScene(camera, R.Sun(45.0, 30.0), [volume]), settings, 1, 1)
     assert -math.log(out.transmittance[0, 0]) == pytest.approx(2.0, abs=1e-3)

@@ -113,7 +113,7 @@ def test_an_export_for_other_tools_scales_density_and_lengths_and_adds_velocity(
     assert ((both[:, 0] > 0) & (both[:, 0] < 600.0)).all()                 # sigma-weighted between the two
     # The add-on reads its export back in metres and 1/m, as the plain file.
     a, b = volumes.from_vdb(plain), volumes.from_vdb(path)
-    np.testing.assert_allclose(b.sigma, a.sigma, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(b.dense()[0], a.dense()[0], rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(b.index_to_world, a.index_to_world, rtol=1e-9, atol=1e-6)
     with pytest.raises(ValueError, match="bake with velocity=True"):
         vdb.write(bake.bake(small_sky), tmp_path / "nowind.vdb", export=options)

@@ -36,8 +36,6 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
     volumes = []
     model = None
     if sky.genres:
-        if baked is None:
-            check_memory(sky)
         result = baked or bake_mod.bake(sky, progress=progress)
         if len(result.origins):
             volumes.append(vol.from_bake(result, sky.memory_budget_gb))
@@ -47,12 +45,6 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale,
                                    budget_gb=sky.memory_budget_gb))
     return R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model)
-
-
-def check_memory(sky: Sky) -> None:
-    """Refuse, before its bake, a sky whose grids the renderer could not hold within the sky's memory budget."""
-    if sky.genres:
-        vol.check_dense_memory(sky.domain.shape(), sky.memory_budget_gb, f"the sky {sky.name!r}", vol.SKY_ADVICE)
 
 
 def terrain(sky: Sky) -> None:

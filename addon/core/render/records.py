@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+TILE = 4                    # bricks per tile of the clouds' two-level tables, along each axis
 
 class Camera(NamedTuple):
     """A pinhole or equirectangular camera; it looks down its own -z axis."""
@@ -96,16 +97,21 @@ class Settings(NamedTuple):
 
 
 VOLUME_LAYOUT = np.dtype([(name, np.int64) for name in (
-    "voxel_offset", "nx", "ny", "nz",           # voxels of the volume in Clouds.sigma
-    "brick_offset", "bx", "by", "bz",           # its bricks in Clouds.occupancy ...
-    "super_offset", "sx", "sy", "sz")], align=True)     # ... then its super-bricks
+    "nx", "ny", "nz",                           # the volume's voxels
+    "index_offset", "ix", "iy", "iz",           # its tiles in Clouds.index_tiles, ix x iy x iz of them
+    "occupancy_offset", "ox", "oy", "oz")], align=True)     # and in Clouds.occupancy_tiles
 
 
 class Clouds(NamedTuple):
-    """Every cloud volume, flattened: sigma and mu one volume after another, brick occupancy, transforms."""
-    sigma: np.ndarray           # float32, 1/m
-    mu: np.ndarray              # float32, in [0, 1]
-    occupancy: np.ndarray       # uint8: bricks whose trilinear reach holds sigma > 0, then super-bricks
+    """Every cloud volume, sparse (volumes.py): a pool of stored bricks of sigma and mu, and two tables per volume
+    in two levels, tiles of TILE^3 bricks over its box and the bricks of the tiles that hold any: which stored
+    brick a lookup reads, and which bricks the march must not skip."""
+    sigma: np.ndarray           # float32, 1/m: APRON^3 values per stored brick
+    mu: np.ndarray              # float32, in [0, 1], likewise
+    index_tiles: np.ndarray     # int32: per tile, its row in index_bricks, -1 where the tile stores nothing
+    index_bricks: np.ndarray    # (rows, TILE^3) int32: each brick's place in the pool, -1 where it holds no cloud
+    occupancy_tiles: np.ndarray     # int32: per tile, its row in occupancy, -1 where no brick is occupied
+    occupancy: np.ndarray       # (rows, TILE^3) uint8: bricks whose trilinear reach holds sigma > 0
     layout: np.ndarray          # (K,) VOLUME_LAYOUT
     world_to_index: np.ndarray  # (K, 3, 4)
     voxel_size: np.ndarray      # (K,) each volume's finest voxel extent, metres: the march's step is per volume
@@ -131,7 +137,8 @@ class Scene(NamedTuple):
 
 def empty_clouds() -> Clouds:
     box = np.zeros(3)
-    return Clouds(np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.uint8),
+    return Clouds(np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.int32),
+                  np.zeros((1, TILE ** 3), np.int32), np.zeros(1, np.int32), np.zeros((1, TILE ** 3), np.uint8),
                   np.zeros(0, VOLUME_LAYOUT), np.zeros((0, 3, 4)), np.zeros(0), box, box)
 
 

@@ -1,13 +1,17 @@
-"""Cloud volumes for the renderer: dense sigma and mu grids with an index-to-world transform and brick occupancy.
+"""Cloud volumes for the renderer, held sparse: sigma and mu in bricks, with an index-to-world transform.
 
-Any number of volumes are packed into flat arrays so the kernels can take them together.  A volume comes from a
-bake result, or from any ``.vdb`` file with a ``density`` grid (``mu`` is optional and defaults to 1).
+A volume is a list of blocks of BRICK^3 voxels (a bake's bricks, a VDB file's leaves) inside an index box; memory
+follows its clouds, not its box.  Any number of volumes are packed into flat arrays for the kernels
+(``records.Clouds``): a pool of stored bricks of APRON^3 values each (a brick's voxels and the first layer of its
+neighbours, so a trilinear lookup reads one brick), a brick index per volume, and the occupancy the march skips
+empty space by.  A volume comes from a bake result, or from any ``.vdb`` file with a ``density`` grid (``mu`` is
+optional and defaults to 1).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -16,44 +20,72 @@ from .. import bundled, memory
 from ..grid import BRICK
 from ..sky import UNITS
 from ..vdb import GENERATOR
-from .records import VOLUME_LAYOUT, Clouds
+from .records import TILE, VOLUME_LAYOUT, Clouds
 
 if TYPE_CHECKING:
     from ..bake import BakeResult
 
 
-SUPER = 4                   # bricks per super-brick along each axis
-# Peak bytes per voxel of a volume held dense, from reading it to a packed render: sigma and mu as read, their
-# packed copies and the occupancy temporaries.  Measured 23 above the bake's own peak (a 600 x 600 x 175 sky,
-# draft, both scattering models); the light solve and the shadow volume stay within their own caps.
-DENSE_BYTES_PER_VOXEL = 32
+APRON = BRICK + 1           # values per axis of a stored brick: its voxels and one layer of the next brick's
+# Peak bytes per voxel of the blocks a volume is read as, up to a packed render: sigma and mu as read (8) and the
+# pool they are packed into (8 x APRON^3 / BRICK^3 for the blocks themselves, more for their neighbours).
+BYTES_PER_BLOCK_VOXEL = 24
+# A file is read in cubes of this many voxels along each side (one lower internal node of a VDB tree).
+READ_CHUNK = 16 * BRICK
 
 
-def check_dense_memory(dims: tuple[int, ...], budget_gb: float, what: str,
-                       advice: str = "crop the volume, coarsen its voxels") -> None:
-    """Refuse a volume whose dense grids would not fit ``budget_gb``, before they are allocated."""
-    needed = float(np.prod(dims, dtype=float)) * DENSE_BYTES_PER_VOXEL
+def check_memory(blocks: int, budget_gb: float, what: str) -> None:
+    """Refuse a volume whose blocks would not fit ``budget_gb`` once packed."""
+    needed = float(blocks) * BRICK ** 3 * BYTES_PER_BLOCK_VOXEL
     machine = memory.physical_bytes()
     if needed <= min(machine, budget_gb * 2 ** 30):
         return
-    over = (f"more than this machine's memory ({machine / 2 ** 30:.1f} GiB); {advice}" if needed > machine else
-            f"above the memory budget of {budget_gb:g} GiB; {advice}, or raise the budget (bake.memory_budget_gb)")
-    raise ValueError(f"{what}: its voxels span {' x '.join(map(str, dims))}, which the renderer holds dense: "
-                     f"about {needed / 2 ** 30:.1f} GiB, {over}")
+    over = (f"more than this machine's memory ({machine / 2 ** 30:.1f} GiB)" if needed > machine else
+            f"above the memory budget of {budget_gb:g} GiB; raise the budget (bake.memory_budget_gb) or")
+    raise ValueError(f"{what}: its {blocks} blocks of cloud need about {needed / 2 ** 30:.3g} GiB to render, "
+                     f"{over} use coarser voxels")
 
 
 @dataclass
 class CloudVolume:
-    sigma: np.ndarray           # (nx, ny, nz) float32, 1/m; index (i, j, k) is a voxel centre
+    """Clouds in blocks of BRICK^3 voxels at any place in an (nx, ny, nz) index box; the rest of the box is empty.
+    Voxel (i, j, k) is centred at index (i, j, k); voxels of a block outside the box are not part of the volume."""
+    shape: tuple[int, int, int]
+    origins: np.ndarray         # (M, 3) int64: the index of each block's first voxel
+    sigma: np.ndarray           # (M, BRICK, BRICK, BRICK) float32, 1/m, >= 0
     mu: np.ndarray              # same shape, in [0, 1]
     index_to_world: np.ndarray  # (4, 4) affine: world = M @ (i, j, k, 1), metres
     name: str = "volume"
     warnings: list[str] = field(default_factory=list)   # what was read under a stated rule (e.g. clipped)
 
+    @classmethod
+    def from_dense(cls, sigma: np.ndarray, mu: np.ndarray, index_to_world: np.ndarray,
+                   name: str = "volume") -> CloudVolume:
+        """The volume of dense (nx, ny, nz) grids, keeping the blocks that hold cloud."""
+        origins, blocks = _blocks_of(np.asarray(sigma, np.float32))
+        _, mu_blocks = _blocks_of(np.asarray(mu, np.float32), origins)
+        return cls(tuple(int(n) for n in np.shape(sigma)), origins, blocks, mu_blocks,
+                   np.asarray(index_to_world, float), name)
+
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
+        """sigma and mu as dense (nx, ny, nz) arrays (small volumes only: tests, comparisons)."""
+        pad = [n + 2 * BRICK for n in self.shape]
+        sigma, mu = np.zeros(pad, np.float32), np.zeros(pad, np.float32)
+        for origin, s, m in zip(self.origins, self.sigma, self.mu):
+            lo = [int(o) + BRICK for o in origin]
+            if all(0 <= a and a + BRICK <= n for a, n in zip(lo, pad)):
+                sigma[lo[0]:lo[0] + BRICK, lo[1]:lo[1] + BRICK, lo[2]:lo[2] + BRICK] = s
+                mu[lo[0]:lo[0] + BRICK, lo[1]:lo[1] + BRICK, lo[2]:lo[2] + BRICK] = m
+        crop = tuple(slice(BRICK, BRICK + n) for n in self.shape)
+        return sigma[crop], mu[crop]
+
+    def active_voxels(self) -> int:
+        return int(np.count_nonzero(self.sigma))
+
     def world_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned world box (min xyz, max xyz) where the trilinear sigma can be above 0: one voxel beyond
         the outer voxel centres (index -1 to n)."""
-        n = np.array(self.sigma.shape, float)
+        n = np.array(self.shape, float)
         corners = np.array([[x, y, z, 1.0] for x in (-1.0, n[0]) for y in (-1.0, n[1]) for z in (-1.0, n[2])])
         w = corners @ self.index_to_world.T
         return w[:, :3].min(axis=0), w[:, :3].max(axis=0)
@@ -66,17 +98,27 @@ class CloudVolume:
         return np.abs(self.index_to_world[:3, :3]).sum(axis=1)
 
 
-SKY_ADVICE = "use coarser voxels (domain.voxel_size) or a smaller domain"
+def _blocks_of(dense: np.ndarray, origins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The BRICK^3 blocks of a dense grid, from index (0, 0, 0): those holding a value above 0, or those at
+    ``origins``."""
+    b = [-(-n // BRICK) for n in dense.shape]
+    padded = np.zeros([n * BRICK for n in b], np.float32)
+    padded[tuple(slice(0, n) for n in dense.shape)] = dense
+    blocks = padded.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).transpose(0, 2, 4, 1, 3, 5)
+    if origins is None:
+        origins = np.argwhere(blocks.max(axis=(3, 4, 5)) > 0) * BRICK
+    cells = origins // BRICK
+    return origins.astype(np.int64), np.ascontiguousarray(blocks[cells[:, 0], cells[:, 1], cells[:, 2]])
 
 
 def from_bake(result: BakeResult, budget_gb: float = 8.0) -> CloudVolume:
-    check_dense_memory(result.shape, budget_gb, f"the sky {result.sky.name!r}", SKY_ADVICE)
-    sigma, mu = result.dense()
+    check_memory(len(result.origins), budget_gb, f"the sky {result.sky.name!r}")
     d = result.sky.domain
     m = np.eye(4)
     m[:3, :3] *= d.voxel_size
     m[:3, 3] = np.array(d.origin) + 0.5 * d.voxel_size
-    return CloudVolume(np.ascontiguousarray(sigma), np.ascontiguousarray(mu), m, result.sky.name)
+    return CloudVolume(tuple(int(n) for n in result.shape), np.asarray(result.origins, np.int64), result.sigma,
+                       result.mu, m, result.sky.name)
 
 
 def _scalar_float_grid(grid: object, path: Path | str, name: str) -> None:
@@ -87,13 +129,94 @@ def _scalar_float_grid(grid: object, path: Path | str, name: str) -> None:
                          f"(FloatGrid) there")
 
 
+class _Range:
+    """How many values of a grid were outside its bounds, and the range of those read."""
+
+    def __init__(self, name: str, top: float) -> None:
+        self.name, self.top = name, top
+        self.outside, self.low, self.high = 0, np.inf, -np.inf
+
+    def add(self, values: np.ndarray, path: Path | str) -> None:
+        if not np.isfinite(values).all():
+            raise ValueError(f"{path}: the '{self.name}' grid holds NaN or Inf values")
+        self.outside += int(np.count_nonzero((values < 0.0) | (values > self.top)))
+        self.low, self.high = min(self.low, float(values.min())), max(self.high, float(values.max()))
+
+    def warning(self, path: Path | str) -> list[str]:
+        if not self.outside:
+            return []
+        bounds = "[0, 1]" if self.top == 1.0 else "0 or above"
+        return [f"{path}: {self.outside} voxels of the '{self.name}' grid are outside {bounds} (from "
+                f"{self.low:.3g} to {self.high:.3g}); they are read as the nearest bound"]
+
+
+def _chunks(grid: object, lo: tuple[int, ...], hi: tuple[int, ...]):  # noqa: ANN202
+    """The READ_CHUNK-aligned cubes of the active box [lo, hi] in which ``grid``'s tree holds nodes or a tile
+    other than 0: a probe of the tree's depth at one voxel skips a cube (and the 4096^3 top node around it) that
+    the tree leaves to the background."""
+    top = 4096
+    accessor = grid.getConstAccessor()
+    first = [(a // top) * top for a in lo]
+    for tx in range(first[0], hi[0] + 1, top):
+        for ty in range(first[1], hi[1] + 1, top):
+            for tz in range(first[2], hi[2] + 1, top):
+                if accessor.getValueDepth((tx, ty, tz)) < 0:
+                    continue        # no top node: background over all of it
+                for cx in range(max(tx, (lo[0] // READ_CHUNK) * READ_CHUNK), min(tx + top, hi[0] + 1), READ_CHUNK):
+                    for cy in range(max(ty, (lo[1] // READ_CHUNK) * READ_CHUNK), min(ty + top, hi[1] + 1),
+                                    READ_CHUNK):
+                        for cz in range(max(tz, (lo[2] // READ_CHUNK) * READ_CHUNK), min(tz + top, hi[2] + 1),
+                                        READ_CHUNK):
+                            depth = accessor.getValueDepth((cx, cy, cz))
+                            if depth < 0 or (depth <= 1 and accessor.getValue((cx, cy, cz)) == 0.0):
+                                continue
+                            yield cx, cy, cz
+
+
+def _read_blocks(density: object, mu_grid: object | None, lo: tuple[int, ...], hi: tuple[int, ...],
+                 path: Path | str, budget_gb: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """The blocks (origins relative to ``lo``, sigma, mu) of the active box [lo, hi], a chunk at a time; values
+    outside the box are left out (the box bounds what the file holds)."""
+    origins, sigmas, mus = [], [], []
+    ranges = {"density": _Range("density", np.inf), "mu": _Range("mu", 1.0)}
+    count = 0
+    for corner in _chunks(density, lo, hi):
+        dims = tuple(min(READ_CHUNK, h + 1 - c) for c, h in zip(corner, hi))
+        s = np.zeros(dims, np.float32)
+        density.copyToArray(s, ijk=corner)
+        inside = tuple(slice(max(0, a - c), None) for a, c in zip(lo, corner))
+        ranges["density"].add(s[inside], path)
+        m = np.ones(dims, np.float32)
+        if mu_grid is not None:
+            m[:] = 0.0
+            mu_grid.copyToArray(m, ijk=corner)
+            ranges["mu"].add(m[inside], path)
+        outside = np.ones(dims, bool)
+        outside[inside] = False
+        s[outside] = 0.0
+        offsets, blocks = _blocks_of(np.clip(s, 0.0, None))
+        if not len(offsets):
+            continue
+        count += len(offsets)
+        check_memory(count, budget_gb, str(path))
+        _, mu_blocks = _blocks_of(m, offsets)
+        origins.append(offsets + np.array(corner) - np.array(lo))
+        sigmas.append(blocks)
+        mus.append(np.clip(mu_blocks, 0.0, 1.0))
+    warnings = ranges["density"].warning(path) + ranges["mu"].warning(path)
+    if not origins:
+        return (np.zeros((0, 3), np.int64), np.zeros((0, BRICK, BRICK, BRICK), np.float32),
+                np.zeros((0, BRICK, BRICK, BRICK), np.float32), warnings)
+    return np.concatenate(origins), np.concatenate(sigmas), np.concatenate(mus), warnings
+
+
 def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, density_scale: float = 1.0,
              budget_gb: float = 8.0) -> CloudVolume:
     """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres.
 
-    Errors name the file: one that is not a readable VDB, a density or mu grid that is not a scalar float grid,
-    NaN or Inf values, or active voxels spread wider than ``budget_gb`` GiB can hold dense (the renderer holds the
-    volume dense)."""
+    The file is read a chunk at a time and kept as the blocks that hold cloud, so memory follows its active
+    voxels.  Errors name the file: one that is not a readable VDB, a density or mu grid that is not a scalar float
+    grid, NaN or Inf values, or more cloud than ``budget_gb`` GiB can render."""
     vdb = bundled.openvdb()
     if not Path(path).is_file():
         raise ValueError(f"{path}: no such VDB file")
@@ -106,28 +229,14 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
         raise ValueError(f"{path}: no 'density' grid (grids: {', '.join(by_name) or 'none'})")
     density = by_name["density"]
     _scalar_float_grid(density, path, "density")
+    mu_grid = by_name.get("mu")
+    if mu_grid is not None:
+        _scalar_float_grid(mu_grid, path, "mu")
     if density.activeVoxelCount() == 0:
         lo, hi = (0, 0, 0), (0, 0, 0)
     else:
-        lo, hi = density.evalActiveVoxelBoundingBox()
-    dims = tuple(int(b - a) + 1 for a, b in zip(lo, hi))
-    check_dense_memory(dims, budget_gb, str(path))
-    sigma = np.zeros(dims, np.float32)
-    density.copyToArray(sigma, ijk=tuple(int(v) for v in lo))
-    mu = np.ones(dims, np.float32)
-    if "mu" in by_name:
-        _scalar_float_grid(by_name["mu"], path, "mu")
-        mu[:] = 0.0
-        by_name["mu"].copyToArray(mu, ijk=tuple(int(v) for v in lo))
-    warnings = []
-    for name, values, top in (("density", sigma, np.inf), ("mu", mu, 1.0)):
-        if not np.isfinite(values).all():
-            raise ValueError(f"{path}: the '{name}' grid holds NaN or Inf values")
-        outside = int(np.count_nonzero((values < 0.0) | (values > top)))
-        if outside:
-            bounds = "[0, 1]" if top == 1.0 else "0 or above"
-            warnings.append(f"{path}: {outside} voxels of the '{name}' grid are outside {bounds} (from "
-                            f"{values.min():.3g} to {values.max():.3g}); they are read as the nearest bound")
+        lo, hi = (tuple(int(v) for v in corner) for corner in density.evalActiveVoxelBoundingBox())
+    origins, sigma, mu, warnings = _read_blocks(density, mu_grid, lo, hi, path, budget_gb)
     t = density.transform
     o = np.array(t.indexToWorld(tuple(float(v) for v in lo)))
     m = np.eye(4)
@@ -142,7 +251,10 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
         density_scale /= float(meta.get("density_scale", 1.0)) or 1.0
     if world_from_file is not None:
         m = np.asarray(world_from_file, float) @ m
-    return CloudVolume(np.clip(sigma * density_scale, 0.0, None), np.clip(mu, 0.0, 1.0), m, str(path), warnings)
+    shape = tuple(int(b - a) + 1 for a, b in zip(lo, hi))
+    if density_scale != 1.0:
+        sigma = sigma * np.float32(density_scale)
+    return CloudVolume(shape, origins, sigma, mu, m, str(path), warnings)
 
 
 @dataclass
@@ -154,37 +266,172 @@ class PackedVolumes:
     axis_voxel: np.ndarray  # finest voxel extent along each world axis
 
 
+def stored_dims(shape: tuple[int, ...]) -> tuple[int, ...]:
+    """Stored bricks along each axis: brick b serves the lookups whose lower corner i0 has i0 + 1 in
+    [b BRICK, (b + 1) BRICK), for i0 from -1 (the margin before voxel 0) to n - 1."""
+    return tuple(n // BRICK + 1 for n in shape)
+
+
+def occupancy_dims(shape: tuple[int, ...]) -> tuple[int, ...]:
+    """Occupancy bricks along each axis: brick b covers voxels [b BRICK, (b + 1) BRICK)."""
+    return tuple(-(-n // BRICK) for n in shape)
+
+
+@njit(cache=True)
+def _touched(origins: np.ndarray, sigma: np.ndarray, shape: tuple[int, int, int], stored: np.ndarray,
+             occupied: np.ndarray) -> None:
+    """The bricks each block's voxels with sigma > 0 reach, as flat keys over each kind's brick box (-1: none):
+    stored (M, 27), the stored bricks holding the voxel (the brick of its shifted index i + 1, and the brick before
+    when the voxel is that brick's apron); occupied (M, 27), the occupancy bricks within one voxel of it (the
+    trilinear reach).  A block reaches 3 bricks of each kind along each axis at most, from (origin - 1) // BRICK."""
+    nx, ny, nz = shape
+    sy, sz = ny // BRICK + 1, nz // BRICK + 1
+    bx, by, bz = -(-nx // BRICK), -(-ny // BRICK), -(-nz // BRICK)
+    for m in range(origins.shape[0]):
+        base = (origins[m, 0] - 1) // BRICK, (origins[m, 1] - 1) // BRICK, (origins[m, 2] - 1) // BRICK
+        reach_s = np.zeros((3, 3, 3), np.bool_)
+        reach_o = np.zeros((3, 3, 3), np.bool_)
+        for a in range(BRICK):
+            i = origins[m, 0] + a
+            if i < 0 or i >= nx:
+                continue
+            for b in range(BRICK):
+                j = origins[m, 1] + b
+                if j < 0 or j >= ny:
+                    continue
+                for c in range(BRICK):
+                    k = origins[m, 2] + c
+                    if k < 0 or k >= nz or not sigma[m, a, b, c] > 0.0:
+                        continue
+                    p, q, r = i + 1, j + 1, k + 1
+                    for si in range(p // BRICK - (1 if p % BRICK == 0 else 0), p // BRICK + 1):
+                        for sj in range(q // BRICK - (1 if q % BRICK == 0 else 0), q // BRICK + 1):
+                            for sk in range(r // BRICK - (1 if r % BRICK == 0 else 0), r // BRICK + 1):
+                                reach_s[si - base[0], sj - base[1], sk - base[2]] = True
+                    for oi in range(max(i - 1, 0) // BRICK, min(i + 1, bx * BRICK - 1) // BRICK + 1):
+                        for oj in range(max(j - 1, 0) // BRICK, min(j + 1, by * BRICK - 1) // BRICK + 1):
+                            for ok in range(max(k - 1, 0) // BRICK, min(k + 1, bz * BRICK - 1) // BRICK + 1):
+                                reach_o[oi - base[0], oj - base[1], ok - base[2]] = True
+        for n in range(27):
+            a, b, c = n // 9, (n // 3) % 3, n % 3
+            i, j, k = base[0] + a, base[1] + b, base[2] + c
+            stored[m, n] = (i * sy + j) * sz + k if reach_s[a, b, c] else -1
+            occupied[m, n] = (i * by + j) * bz + k if reach_o[a, b, c] else -1
+
+
+def _table(keys: np.ndarray, dims: tuple[int, ...], values: np.ndarray,
+           empty: int) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """A two-level table of bricks: tiles of TILE^3 bricks over ``dims`` (each its row of entries, -1 if none of
+    its bricks is a key), and the rows, ``values`` at the ``keys`` (flat brick keys, sorted) and ``empty`` at the
+    other bricks of each row."""
+    tile_dims = tuple(-(-n // TILE) for n in dims)
+    tiles = np.full(int(np.prod(tile_dims)), -1, np.int32)
+    bricks = np.unravel_index(keys, dims)
+    tile_keys = np.ravel_multi_index(tuple(b // TILE for b in bricks), tile_dims)
+    used, row = np.unique(tile_keys, return_inverse=True)
+    tiles[used] = np.arange(len(used), dtype=np.int32)
+    entries = np.full((len(used), TILE ** 3), empty, values.dtype)
+    local = ((bricks[0] % TILE) * TILE + bricks[1] % TILE) * TILE + bricks[2] % TILE
+    entries[row, local] = values
+    return tiles, entries, tile_dims
+
+
+@njit(inline="always", cache=True)
+def _entry(tiles: np.ndarray, entries: np.ndarray, offset: int, tile_y: int, tile_z: int, i: int, j: int,
+           k: int) -> int:
+    """The table's entry for brick (i, j, k), -1 where its tile has no row."""
+    row = tiles[offset + ((i // TILE) * tile_y + j // TILE) * tile_z + k // TILE]
+    if row < 0:
+        return -1
+    return entries[row, ((i % TILE) * TILE + j % TILE) * TILE + k % TILE]
+
+
+@njit(cache=True)
+def _fill(origins: np.ndarray, sigma: np.ndarray, mu: np.ndarray, shape: tuple[int, int, int], tiles: np.ndarray,
+          entries: np.ndarray, tile_dims: tuple[int, int, int], base: int, pool_sigma: np.ndarray,
+          pool_mu: np.ndarray) -> None:
+    """Write each voxel with sigma > 0 into the stored bricks that hold it (the table's entry - base), at local
+    index i + 1 - BRICK b along each axis (0 to BRICK)."""
+    nx, ny, nz = shape
+    for m in range(origins.shape[0]):
+        for a in range(BRICK):
+            i = origins[m, 0] + a
+            if i < 0 or i >= nx:
+                continue
+            for b in range(BRICK):
+                j = origins[m, 1] + b
+                if j < 0 or j >= ny:
+                    continue
+                for c in range(BRICK):
+                    k = origins[m, 2] + c
+                    s = sigma[m, a, b, c]
+                    if k < 0 or k >= nz or not s > 0.0:
+                        continue
+                    u = mu[m, a, b, c]
+                    p, q, r = i + 1, j + 1, k + 1
+                    for bi in range(p // BRICK - (1 if p % BRICK == 0 else 0), p // BRICK + 1):
+                        for bj in range(q // BRICK - (1 if q % BRICK == 0 else 0), q // BRICK + 1):
+                            for bk in range(r // BRICK - (1 if r % BRICK == 0 else 0), r // BRICK + 1):
+                                n = _entry(tiles, entries, 0, tile_dims[1], tile_dims[2], bi, bj, bk) - base
+                                pool_sigma[n, p - BRICK * bi, q - BRICK * bj, r - BRICK * bk] = s
+                                pool_mu[n, p - BRICK * bi, q - BRICK * bj, r - BRICK * bk] = u
+
+
+class _Packed(NamedTuple):
+    """One volume's part of a Clouds record."""
+    pool_sigma: np.ndarray
+    pool_mu: np.ndarray
+    index_tiles: np.ndarray
+    index_bricks: np.ndarray
+    index_dims: tuple
+    occupancy_tiles: np.ndarray
+    occupancy: np.ndarray
+    occupancy_dims: tuple
+
+
+def _pack_one(v: CloudVolume, base: int) -> _Packed:
+    """One volume's stored bricks (numbered from ``base``) and tables."""
+    if not np.isfinite(v.sigma).all():
+        raise ValueError(f"{v.name}: sigma contains NaN or Inf")
+    origins = np.ascontiguousarray(v.origins, np.int64).reshape(-1, 3)
+    sigma = np.ascontiguousarray(v.sigma, np.float32).reshape(-1, BRICK, BRICK, BRICK)
+    shape = tuple(int(n) for n in v.shape)
+    stored = np.empty((len(origins), 27), np.int64)
+    occupied = np.empty((len(origins), 27), np.int64)
+    _touched(origins, sigma, shape, stored, occupied)
+    stored = np.unique(stored[stored >= 0])
+    occupied = np.unique(occupied[occupied >= 0])
+    index_tiles, index_bricks, index_dims = _table(stored, stored_dims(shape),
+                                                   base + np.arange(len(stored), dtype=np.int32), -1)
+    occupancy_tiles, occupancy, tile_dims = _table(occupied, occupancy_dims(shape), np.ones(len(occupied), np.uint8),
+                                                   0)
+    pool_sigma = np.zeros((len(stored), APRON, APRON, APRON), np.float32)
+    pool_mu = np.zeros_like(pool_sigma)
+    _fill(origins, sigma, np.ascontiguousarray(v.mu, np.float32).reshape(sigma.shape), shape, index_tiles,
+          index_bricks, index_dims, base, pool_sigma, pool_mu)
+    return _Packed(pool_sigma, pool_mu, index_tiles, index_bricks, index_dims, occupancy_tiles, occupancy,
+                   tile_dims)
+
+
 def pack(volumes: list[CloudVolume]) -> PackedVolumes:
-    """The volumes as one Clouds record."""
-    sig, mus, occs, layout, inv = [], [], [], [], []
-    offset = occ_offset = 0
+    """The volumes as one Clouds record.  Memory follows the blocks: the pool of stored bricks, and 8 bytes per
+    TILE^3 bricks (32^3 voxels) of each box for its tables' tiles."""
+    parts, layout, inv = [], [], []
+    base = index_offset = occupancy_offset = rows = occupancy_rows = 0
     for v in volumes:
-        s = np.ascontiguousarray(v.sigma, np.float32)
-        if not np.isfinite(s).all():
-            raise ValueError(f"{v.name}: sigma contains NaN or Inf")
-        nx, ny, nz = s.shape
-        b = [-(-n // BRICK) for n in s.shape]
-        padded = np.zeros([n * BRICK for n in b], np.float32)
-        padded[:nx, :ny, :nz] = s
-        # A brick is occupied when sigma > 0 anywhere within one voxel of it (trilinear reach).
-        occ = padded.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).max(axis=(1, 3, 5)) > 0
-        near = np.pad(padded > 0, 1)
-        for axis in range(3):
-            near = near | np.roll(near, 1, axis) | np.roll(near, -1, axis)
-        near = near[1:-1, 1:-1, 1:-1]
-        occ = near.reshape(b[0], BRICK, b[1], BRICK, b[2], BRICK).any(axis=(1, 3, 5)) | occ
-        # Super-bricks of SUPER^3 bricks, stored after the bricks, let the march leap over large empty regions.
-        sb = [-(-n // SUPER) for n in b]
-        padded_occ = np.zeros([n * SUPER for n in sb], bool)
-        padded_occ[:b[0], :b[1], :b[2]] = occ
-        sup = padded_occ.reshape(sb[0], SUPER, sb[1], SUPER, sb[2], SUPER).any(axis=(1, 3, 5))
-        sig.append(s.ravel())
-        mus.append(np.ascontiguousarray(v.mu, np.float32).ravel())
-        occs.append(np.concatenate([occ.astype(np.uint8).ravel(), sup.astype(np.uint8).ravel()]))
-        layout.append((offset, nx, ny, nz, occ_offset, b[0], b[1], b[2], occ_offset + occ.size, sb[0], sb[1], sb[2]))
+        part = _pack_one(v, base)
+        # The tables' rows are numbered across volumes, as are the stored bricks.
+        part = part._replace(index_tiles=np.where(part.index_tiles >= 0, part.index_tiles + rows, -1),
+                             occupancy_tiles=np.where(part.occupancy_tiles >= 0,
+                                                      part.occupancy_tiles + occupancy_rows, -1))
+        parts.append(part)
+        layout.append((*v.shape, index_offset, *part.index_dims, occupancy_offset, *part.occupancy_dims))
         inv.append(np.linalg.inv(v.index_to_world)[:3, :])
-        offset += s.size
-        occ_offset += occ.size + sup.size
+        base += len(part.pool_sigma)
+        rows += len(part.index_bricks)
+        occupancy_rows += len(part.occupancy)
+        index_offset += part.index_tiles.size
+        occupancy_offset += part.occupancy_tiles.size
     if volumes:
         bounds = [v.world_bounds() for v in volumes]
         box_min = np.min([b[0] for b in bounds], axis=0)
@@ -194,10 +441,15 @@ def pack(volumes: list[CloudVolume]) -> PackedVolumes:
     else:
         box_min, box_max, min_voxel, axis_voxel = np.zeros(3), np.zeros(3), 1.0, np.ones(3)
 
-    def cat(parts: list[np.ndarray], dt: type) -> np.ndarray:
-        return np.concatenate(parts).astype(dt) if parts else np.zeros(1, dt)
-    clouds = Clouds(cat(sig, np.float32), cat(mus, np.float32), cat(occs, np.uint8),
-                    np.array(layout, VOLUME_LAYOUT), np.array(inv, np.float64).reshape(-1, 3, 4),
+    def cat(name: str, dt: type, row: int = 0) -> np.ndarray:
+        arrays = [getattr(p, name).reshape(-1, *([row] if row else [])) for p in parts]
+        if not arrays or not sum(len(a) for a in arrays):
+            return np.zeros((1, row) if row else 1, dt)
+        return np.ascontiguousarray(np.concatenate(arrays), dt)
+    clouds = Clouds(cat("pool_sigma", np.float32), cat("pool_mu", np.float32), cat("index_tiles", np.int32),
+                    cat("index_bricks", np.int32, TILE ** 3), cat("occupancy_tiles", np.int32),
+                    cat("occupancy", np.uint8, TILE ** 3), np.array(layout, VOLUME_LAYOUT),
+                    np.array(inv, np.float64).reshape(-1, 3, 4),
                     np.array([v.min_voxel_size() for v in volumes], np.float64),
                     np.asarray(box_min, float), np.asarray(box_max, float))
     return PackedVolumes(clouds, min_voxel, len(volumes), axis_voxel)
@@ -213,26 +465,31 @@ def _index(m: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, f
 
 @njit(cache=True)
 def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
-    """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside)."""
+    """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside); voxels not
+    stored count as 0."""
     total = 0.0
     weighted = 0.0
     for k in range(clouds.layout.shape[0]):
         fi, fj, fk = _index(clouds.world_to_index[k], x, y, z)
         v = clouds.layout[k]
-        nx, ny, nz = v.nx, v.ny, v.nz
-        if fi < -1.0 or fj < -1.0 or fk < -1.0 or fi > nx or fj > ny or fk > nz:
+        if fi < -1.0 or fj < -1.0 or fk < -1.0 or fi > v.nx or fj > v.ny or fk > v.nz:
             continue
         i0, j0, k0 = int(np.floor(fi)), int(np.floor(fj)), int(np.floor(fk))
+        if i0 >= v.nx or j0 >= v.ny or k0 >= v.nz:
+            continue                # on the far face: every corner lies outside
         ti, tj, tk = fi - i0, fj - j0, fk - k0
+        p, q, r = i0 + 1, j0 + 1, k0 + 1
+        brick = _entry(clouds.index_tiles, clouds.index_bricks, v.index_offset, v.iy, v.iz, p // BRICK, q // BRICK,
+                       r // BRICK)
+        if brick < 0:
+            continue
+        first = ((brick * APRON + p % BRICK) * APRON + q % BRICK) * APRON + r % BRICK
         s = 0.0
         sm = 0.0
-        for c in range(8):         # the 8 corners; those outside the volume count as 0
+        for c in range(8):         # the 8 corners, all in the stored brick (0 where there is no cloud)
             di, dj, dk = c & 1, (c >> 1) & 1, (c >> 2) & 1
-            ii, jj, kk = i0 + di, j0 + dj, k0 + dk
-            if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
-                continue
             w = (ti if di else 1.0 - ti) * (tj if dj else 1.0 - tj) * (tk if dk else 1.0 - tk)
-            idx = v.voxel_offset + (ii * ny + jj) * nz + kk
+            idx = first + (di * APRON + dj) * APRON + dk
             sigma = clouds.sigma[idx]
             s += w * sigma
             sm += w * sigma * clouds.mu[idx]
@@ -243,7 +500,7 @@ def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
 
 @njit(inline="always", cache=True)
 def _brick_of(f: float, n: int, size: int) -> int:
-    """The brick (or super-brick) of ``size`` cells holding shifted index f in [-0.5, n + 0.5]: the margin of one
+    """The brick (or tile) of ``size`` cells holding shifted index f in [-0.5, n + 0.5]: the margin of one
     voxel's trilinear reach beyond the volume belongs to the edge brick."""
     return min(max(int(f), 0), n - 1) // size
 
@@ -297,16 +554,15 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
             if t0 <= t1:
                 skip = min(skip, t0)
             continue
-        size = BRICK * SUPER
-        si, sj, sk = _brick_of(fx, nx, size), _brick_of(fy, ny, size), _brick_of(fz, nz, size)
-        if occ[v.super_offset + (si * v.sy + sj) * v.sz + sk]:
-            bi, bj, bk = _brick_of(fx, nx, BRICK), _brick_of(fy, ny, BRICK), _brick_of(fz, nz, BRICK)
-            if occ[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
+        bi, bj, bk = _brick_of(fx, nx, BRICK), _brick_of(fy, ny, BRICK), _brick_of(fz, nz, BRICK)
+        row = clouds.occupancy_tiles[v.occupancy_offset + ((bi // TILE) * v.oy + bj // TILE) * v.oz + bk // TILE]
+        if row >= 0:
+            if occ[row, ((bi % TILE) * TILE + bj % TILE) * TILE + bk % TILE]:
                 voxel = min(voxel, clouds.voxel_size[k])
                 continue
             size = BRICK
-        else:
-            bi, bj, bk = si, sj, sk
+        else:               # the whole tile is empty: skip to its boundary
+            bi, bj, bk, size = bi // TILE, bj // TILE, bk // TILE, BRICK * TILE
         skip = min(skip, _cell_exit(fx, gx, nx, bi, size), _cell_exit(fy, gy, ny, bj, size),
                    _cell_exit(fz, gz, nz, bk, size))
     if voxel < np.inf:
@@ -324,6 +580,6 @@ def occupied(clouds: Clouds, x: float, y: float, z: float) -> bool:
         if fi < -0.5 or fj < -0.5 or fk < -0.5 or fi > v.nx + 0.5 or fj > v.ny + 0.5 or fk > v.nz + 0.5:
             continue            # beyond the trilinear reach (see brick_skip)
         bi, bj, bk = _brick_of(fi, v.nx, BRICK), _brick_of(fj, v.ny, BRICK), _brick_of(fk, v.nz, BRICK)
-        if clouds.occupancy[v.brick_offset + (bi * v.by + bj) * v.bz + bk]:
+        if _entry(clouds.occupancy_tiles, clouds.occupancy, v.occupancy_offset, v.oy, v.oz, bi, bj, bk) > 0:
             return True
     return False
