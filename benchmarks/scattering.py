@@ -49,15 +49,16 @@ def slab(tau: float, voxel: float = 10.0, horizontal: float = 250.0) -> V.CloudV
 
 
 def engine(tau: float, elevation: float, below: bool, scattering: str, quality: str,
-           size: int = 16) -> tuple[float, float, float]:
+           size: int = 16, photons_m: float | None = None) -> tuple[float, float, float]:
     """The engine's mean radiance over a size x size image of the slab's middle, the image's pixel noise (its
     relative standard deviation: the slab is uniform, and the view directions lie within 2 deg of the vertical)
-    and the render's time (s)."""
+    and the render's time (s); ``photons_m`` replaces the preset's photon count of the light solve."""
     z = BASE - 30000.0 if below else BASE + THICKNESS + 30000.0
     camera = R.Camera.look_at((0.0, 0.0, z), (0.0, 0.0, z + (1.0 if below else -1.0)), focal_mm=500.0)
     settings = R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, quality=quality,
                                 scattering=scattering, phase=ph.Phase("henyey_greenstein", g=G),
-                                preset_overrides={"pixel_step": 1})
+                                preset_overrides={"pixel_step": 1, **({} if photons_m is None else
+                                                                      {"light_photons_m": photons_m})})
     t = time.perf_counter()
     out = R.render(R.RenderScene(camera, R.Sun(elevation, 30.0, irradiance=1.0), [slab(tau)]), settings, size, size)
     seconds = time.perf_counter() - t

@@ -2,6 +2,7 @@ import atexit
 import fnmatch
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -40,9 +41,29 @@ def small_sky():
     return sky.from_dict(copy.deepcopy(SMALL_SKY))
 
 
+# The extension the Blender tests link has its own copy of every kernel (its records are other classes), which
+# numba compiles again, single-threaded, in every session (the link's path is new each time): a process started
+# with the session compiles it on the second core while the core's tests run, and the first Blender test waits.
+_WARM_EXTENSION = ("import os, importlib, bpy, dev\n"
+                   "dev.link_checkout_as_extension(bpy, os.environ['BLENDER_USER_RESOURCES'])\n"
+                   "importlib.import_module('bl_ext.dev.multigenre_clouds.addon.core.warm_up').run()\n")
+_warming = []
+
+
+def pytest_collection_finish(session):
+    if any("blender" in getattr(item, "fixturenames", ()) for item in session.items):
+        _warming.append(subprocess.Popen([sys.executable, "-c", _WARM_EXTENSION], cwd=REPO,
+                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+
+
 @pytest.fixture(scope="session")
 def blender():
     """bpy with this checkout enabled as the extension ``bl_ext.dev.multigenre_clouds``."""
+    for process in _warming:
+        try:
+            process.wait(timeout=900)           # a failed warm-up only leaves the compile to the tests
+        except subprocess.TimeoutExpired:
+            process.kill()
     import bpy
 
     import dev

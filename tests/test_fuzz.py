@@ -7,7 +7,7 @@ import fuzz
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-CASES = 24      # about a minute here; benchmarks/stress.py runs thousands
+CASES = 12      # about half a minute here; benchmarks/stress.py runs thousands
 
 
 @settings(max_examples=CASES, deadline=None, derandomize=True, database=None,

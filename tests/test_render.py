@@ -169,8 +169,7 @@ def _random_clouds(sigma):
 
 @pytest.mark.parametrize("case", ["sun_below_horizon", "grazing", "camera_at_0m", "camera_at_50km",
                                   "ray_500km", "sigma_1e-9", "sigma_10", "empty"])
-@pytest.mark.parametrize("mode", ["full", "simplified"])
-def test_stress_gives_finite_radiance_and_bounded_transmittance(case, mode):
+def test_stress_gives_finite_radiance_and_bounded_transmittance(case):
     sun = R.Sun(-10.0 if case == "sun_below_horizon" else 25.0, 100.0)
     position, target = (0.0, -9000.0, 300.0), (0.0, 0.0, 1500.0)
     if case == "grazing":
@@ -184,10 +183,11 @@ def test_stress_gives_finite_radiance_and_bounded_transmittance(case, mode):
     sigma = {"sigma_1e-9": 1e-9, "sigma_10": 10.0}.get(case, 0.08)
     volumes = [] if case == "empty" else [_random_clouds(sigma)]
     scene = R.RenderScene(R.Camera.look_at(position, target, focal_mm=18.0), sun, volumes)
-    out = R.render(scene, R.RenderSettings(mode=mode, quality="draft"), 24, 16)
-    assert np.isfinite(out.rgb).all() and out.rgb.min() >= 0.0
-    assert out.transmittance.min() >= 0.0 and out.transmittance.max() <= 1.0
-    assert not np.isnan(out.depth).any()
+    for mode in ("full", "simplified"):         # one scene: the second render reuses the light solve
+        out = R.render(scene, R.RenderSettings(mode=mode, quality="draft"), 24, 16)
+        assert np.isfinite(out.rgb).all() and out.rgb.min() >= 0.0
+        assert out.transmittance.min() >= 0.0 and out.transmittance.max() <= 1.0
+        assert not np.isnan(out.depth).any()
 
 
 def test_switches_turn_media_off():

@@ -89,7 +89,9 @@ def _cached_reference():
 @pytest.mark.parametrize("below", [False, True], ids=["reflected", "transmitted"])
 def test_multiple_scattering_slabs_against_the_cached_reference(tau, elevation, below):
     reference = _cached_reference()[bench.key(tau, elevation, below)]["radiance"]
-    value, _, _ = bench.engine(tau, elevation, below, "multiple", "default", size=8)
+    # A quarter of the default preset's photons (measured: -9.2 % to -0.9 % on these cases, against -8.0 % to
+    # -0.6 % with all of them, in under half the time).
+    value, _, _ = bench.engine(tau, elevation, below, "multiple", "default", size=8, photons_m=0.5)
     paper, _, _ = bench.engine(tau, elevation, below, "paper", "default", size=8)
     # Measured in benchmarks/scattering.py; these bounds are what the model reaches, not the 3 %.
     assert value == pytest.approx(reference, rel=0.2)
