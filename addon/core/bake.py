@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import atomic, cumulonimbus, layer, memory, model, terrain
+from . import atomic, cumulonimbus, layer, levels, memory, model, terrain
 from . import coverage as coverage_mod
 from . import genres as genre_table
 from .grid import BRICK, of_domain
@@ -84,7 +84,8 @@ class BakePlan:
     def layer_genres(self, genres: slice = slice(None)) -> LayerGenres:
         """The layer genres (all, or a slice of them) as the kernels take them."""
         return layer.LayerGenres(self.params[genres], self.offsets[genres], self.coverage[genres],
-                                 np.ascontiguousarray(self.shifts[genres], np.float64))
+                                 np.ascontiguousarray(self.shifts[genres], np.float64),
+                                 float(self.sky.domain.detail_m))
 
 
 @dataclass
@@ -117,6 +118,9 @@ class BakeResult:
     stats: dict
     warnings: list
     velocity: np.ndarray = None  # (M, 8, 8, 8, 3) float32 m/s, with bake(velocity=True): the winds, by sigma
+    # With [domain] horizon_km: this is level 0, and these the coarser levels out to the horizon, each a
+    # (levels.Level, BakeResult) pair (levels.py).
+    levels: list = field(default_factory=list)
 
     def dense(self) -> tuple[np.ndarray, np.ndarray]:
         """sigma and mu as dense (nx, ny, nz) arrays (small domains only: tests, previews)."""
@@ -535,7 +539,28 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
     """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
     ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off.
     ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change.  ``velocity``
-    also returns the winds carrying the clouds (BakeResult.velocity)."""
+    also returns the winds carrying the clouds (BakeResult.velocity).  With ``[domain] horizon_km`` the result is
+    level 0 and holds the coarser levels (BakeResult.levels; levels.py), which neither the cache nor the winds
+    reach."""
+    if not sky.domain.horizon_km:
+        return _bake_domain(sky, progress, should_cancel, dense, chunk_bricks, cache, velocity)
+    t0 = time.perf_counter()
+    first = levels.plan(sky)[0].sky.domain
+
+    def bake_one(s: Sky) -> BakeResult:
+        own = s.domain == first
+        return _bake_domain(s, progress if own else None, should_cancel, dense, chunk_bricks,
+                            cache if own else None, velocity and own)
+    (_, core), *outer = levels.bake(sky, bake_one)
+    core.levels = outer
+    core.stats = {**core.stats, "seconds": time.perf_counter() - t0, "levels": len(outer),
+                  "voxels_active_levels": [int(np.count_nonzero(r.sigma)) for _, r in outer]}
+    return core
+
+
+def _bake_domain(sky: Sky, progress: Callable | None, should_cancel: Callable | None, dense: bool,
+                 chunk_bricks: int, cache: BakeCache | None, velocity: bool) -> BakeResult:
+    """``bake`` of one domain."""
     t0 = time.perf_counter()
     p = dense_plan(sky) if dense else plan(sky)
     _check_budget(sky, p.memory_bytes)

@@ -62,6 +62,7 @@ class LayerGenres(NamedTuple):
     offsets: np.ndarray     # (G, N_STREAMS, MAX_OCTAVES, 3) noise offsets
     coverage: np.ndarray    # (G, nx, ny) float32, C_t at the voxel columns
     shifts: np.ndarray      # (G, 2) metres the wind has carried each genre (its noise moves with its clouds)
+    detail_m: float         # the finest feature the grid holds (levels.py): finer octaves count as their mean
 
 
 def offsets_for(seed: int, genre_number: int) -> np.ndarray:
@@ -92,20 +93,22 @@ def column_bounds(x: float, y: float, zoff: float, prm: np.ndarray, off: np.ndar
 
 @njit(inline="always", cache=True)
 def _mix_noise(x: float, y: float, z: float, octaves: int, worley_weight: float, perlin_offsets: np.ndarray,
-               worley_offsets: np.ndarray, invert_worley: bool) -> float:
+               worley_offsets: np.ndarray, invert_worley: bool, cutoff: float) -> float:
     value = 0.0
     if worley_weight < 1.0:
         value += (1.0 - worley_weight) * noise.fbm_perlin(x, y, z, octaves, LACUNARITY_PERLIN, GAIN_PERLIN,
-                                                          perlin_offsets)
+                                                          perlin_offsets, cutoff)
     if worley_weight > 0.0:
-        t = noise.worley_turbulence(x, y, z, octaves, LACUNARITY_WORLEY, PERSISTENCE_WORLEY, worley_offsets)
+        t = noise.worley_turbulence(x, y, z, octaves, LACUNARITY_WORLEY, PERSISTENCE_WORLEY, worley_offsets,
+                                    cutoff)
         value += worley_weight * ((1.0 - t) if invert_worley else t)
     return value
 
 
 @njit(cache=True)
-def density(x: float, y: float, z: float, h: float, prm: np.ndarray, off: np.ndarray) -> float:
-    """Unit density d in [0, 1] of a layer genre at p, given the relative height h in the layer."""
+def density(x: float, y: float, z: float, h: float, prm: np.ndarray, off: np.ndarray, detail_m: float) -> float:
+    """Unit density d in [0, 1] of a layer genre at p, given the relative height h in the layer; noise octaves
+    finer than ``detail_m`` (a coarse level's resolution, levels.py; 0: none) count as their mean."""
     if h < 0.0 or h > 1.0:
         return 0.0
     g = _smoothstep(0.0, prm[BOTTOM_FADE], h) * (1.0 - _smoothstep(1.0 - prm[TOP_FADE], 1.0, h))
@@ -118,8 +121,12 @@ def density(x: float, y: float, z: float, h: float, prm: np.ndarray, off: np.nda
     sx = u / prm[SHAPE_XY]
     sy = v / prm[SHAPE_XY]
     sz = z / prm[SHAPE_Z]
+    # An octave of frequency f has features of 1 / f in noise coordinates: scale / f metres across (heights are
+    # box-filtered by the levels' samples instead, levels.py).
+    # The first octave is the genre's shape and is always kept: left out, a thresholded shape has no mean.
+    cutoff = max(1.0, prm[SHAPE_XY] / detail_m) if detail_m > 0.0 else np.inf
     phi = _mix_noise(sx, sy, sz, np.int64(prm[SHAPE_OCTAVES]), prm[SHAPE_WORLEY],
-                     off[STREAM_SHAPE_PERLIN], off[STREAM_SHAPE_WORLEY], False)
+                     off[STREAM_SHAPE_PERLIN], off[STREAM_SHAPE_WORLEY], False, cutoff)
     phi = min(1.0, max(0.0, 0.5 + SHAPE_CONTRAST * (phi - 0.5)))
     s = (phi * g - (1.0 - prm[FILL])) / prm[FILL]
     if s <= 0.0:
@@ -128,16 +135,19 @@ def density(x: float, y: float, z: float, h: float, prm: np.ndarray, off: np.nda
     octaves = np.int64(prm[EROSION_OCTAVES])
     if octaves > 0 and prm[EROSION_STRENGTH] > 0.0:
         inv = 1.0 / prm[EROSION_SCALE]
+        cutoff = max(1.0, prm[EROSION_SCALE] / detail_m) if detail_m > 0.0 else np.inf
         erosion = prm[EROSION_STRENGTH] * _mix_noise(u * inv, v * inv, z * inv, octaves, prm[EROSION_WORLEY],
-                                                     off[STREAM_EROSION_PERLIN], off[STREAM_EROSION_WORLEY], True)
+                                                     off[STREAM_EROSION_PERLIN], off[STREAM_EROSION_WORLEY], True,
+                                                     cutoff)
     return min(1.0, max(0.0, s - erosion))
 
 
 @njit(cache=True)
-def term(x: float, y: float, z: float, h: float, c: float, prm: np.ndarray, off: np.ndarray) -> tuple[float, float]:
+def term(x: float, y: float, z: float, h: float, c: float, prm: np.ndarray, off: np.ndarray,
+         detail_m: float = 0.0) -> tuple[float, float]:
     """This genre's term of equation 1 at p: (C_t F_t, C_t F_t mu), sigma and sigma * mu, given the coverage c
     and the relative height h in the layer (``column_bounds``)."""
-    d = density(x, y, z, h, prm, off)
+    d = density(x, y, z, h, prm, off, detail_m)
     if d > 0.0 and c > 0.0:
         s = c * prm[SIGMA] * d
         return s, s * (prm[MU_BOTTOM] + (prm[MU_TOP] - prm[MU_BOTTOM]) * h)
@@ -186,7 +196,7 @@ def evaluate_bricks(origins: np.ndarray, masks: np.ndarray, layers: LayerGenres,
                         if iz >= nz:
                             break
                         z = z0 + (iz + 0.5) * h
-                        s, s_mu = term(x, y, z, (z - base) / thickness, c, prm, off)
+                        s, s_mu = term(x, y, z, (z - base) / thickness, c, prm, off, layers.detail_m)
                         if s > 0.0:
                             sig[i, j, k] += s
                             smu[i, j, k] += s_mu

@@ -57,8 +57,9 @@ def of_plan(plan: BakePlan) -> Model:
                                    np.zeros((0, cumulonimbus.N_STREAMS, cumulonimbus.MAX_OCTAVES, 3)),
                                    np.zeros((0, 6)), np.zeros((0, 2)), np.zeros((1, 1), np.float32), np.zeros(2))
     c = np.ascontiguousarray
-    return Model(*of_domain(plan.sky.domain), c(plan.zoff, np.float64), *(c(a) for a in plan.layer_genres()),
-                 *(c(a) for a in cells))
+    g = plan.layer_genres()         # (the model is level 0's, every octave: its detail_m is not needed)
+    return Model(*of_domain(plan.sky.domain), c(plan.zoff, np.float64), c(g.params), c(g.offsets), c(g.coverage),
+                 c(g.shifts), *(c(a) for a in cells))
 
 
 @njit(inline="always", cache=True)

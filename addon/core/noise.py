@@ -23,6 +23,9 @@ from . import streams
 
 _M32 = 0xFFFFFFFF
 _PERLIN_PERIOD = 100000.0
+# The mean of completed Worley noise (1 - F1, clamped): measured over 4 million uniform points, 0.4796
+# (tests/test_levels.py measures it again).
+COMPLETED_WORLEY_MEAN = 0.4796
 _PERLIN_SCALE_3D = 0.9820
 _INV_2POW31 = 1.0 / 2147483648.0
 
@@ -239,18 +242,22 @@ def completed_worley(x: float, y: float, z: float) -> float:
 
 @njit(cache=True)
 def fbm_perlin(x: float, y: float, z: float, octaves: int, lacunarity: float, gain: float,
-               offsets: np.ndarray) -> float:
+               offsets: np.ndarray, cutoff: float = math.inf) -> float:
     """Normalised fBm of Blender's Noise Texture Fac, in [0, 1].
 
     ``offsets`` is an (octaves, 3) array added to each octave's coordinates so
     that the lattices of successive octaves do not line up (and so a seed
-    changes the field)."""
+    changes the field).  Octaves of a frequency above ``cutoff`` (one a coarse
+    grid cannot hold) count as their mean, 1/2: the sum keeps its mean."""
     total = 0.0
     norm = 0.0
     amp = 1.0
     freq = 1.0
     for o in range(octaves):
-        total += amp * noise_texture(x * freq + offsets[o, 0], y * freq + offsets[o, 1], z * freq + offsets[o, 2])
+        if freq > cutoff:
+            total += amp * 0.5
+        else:
+            total += amp * noise_texture(x * freq + offsets[o, 0], y * freq + offsets[o, 1], z * freq + offsets[o, 2])
         norm += amp
         amp *= gain
         freq *= lacunarity
@@ -259,14 +266,19 @@ def fbm_perlin(x: float, y: float, z: float, octaves: int, lacunarity: float, ga
 
 @njit(cache=True)
 def worley_turbulence(x: float, y: float, z: float, octaves: int, lacunarity: float, persistence: float,
-                      offsets: np.ndarray) -> float:
-    """Normalised sum of completed Worley octaves (paper Figure 3 uses lacunarity 3, persistence 0.33), in [0, 1]."""
+                      offsets: np.ndarray, cutoff: float = math.inf) -> float:
+    """Normalised sum of completed Worley octaves (paper Figure 3 uses lacunarity 3, persistence 0.33), in [0, 1];
+    octaves above ``cutoff`` count as their mean (COMPLETED_WORLEY_MEAN), as in ``fbm_perlin``."""
     total = 0.0
     norm = 0.0
     amp = 1.0
     freq = 1.0
     for o in range(octaves):
-        total += amp * completed_worley(x * freq + offsets[o, 0], y * freq + offsets[o, 1], z * freq + offsets[o, 2])
+        if freq > cutoff:
+            total += amp * COMPLETED_WORLEY_MEAN
+        else:
+            total += amp * completed_worley(x * freq + offsets[o, 0], y * freq + offsets[o, 1],
+                                            z * freq + offsets[o, 2])
         norm += amp
         amp *= persistence
         freq *= lacunarity

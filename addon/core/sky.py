@@ -37,6 +37,8 @@ class Domain:
     y: tuple = (-5000.0, 5000.0)
     z: tuple = (0.0, 4000.0)
     voxel_size: float = 50.0
+    horizon_km: float = 0.0         # levels of coarser voxels continue the sky this far from the centre (levels.py)
+    detail_m: float = 0.0           # noise features finer than this count as their mean (coarse levels); 0: none
 
     def shape(self) -> tuple[int, int, int]:
         """Voxel counts along x, y, z (the domain is rounded up to whole voxels)."""
@@ -558,6 +560,7 @@ def _domain(t: _Table) -> Domain:
         y=t.pair("y", [-5000.0, 5000.0], -1e7, 1e7, increasing=True),
         z=t.pair("z", [0.0, 4000.0], -1000.0, 30000.0, increasing=True),
         voxel_size=t.number("voxel_size", 50.0, 0.5, 10000.0),
+        horizon_km=t.number("horizon_km", 0.0, 0.0, 5000.0),
     )
     t.done()
     return d

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import atomic, bundled
+from . import atomic, bundled, levels
 from . import bake as bake_mod
 from .sky import UNITS, Export
 
@@ -89,13 +89,22 @@ def check_output(path: Path | str) -> Path:
 
 def write(result: BakeResult, path: Path, _write: Callable | None = None, export: Export = Export()) -> Path:
     """Write ``result`` to ``path`` atomically (``atomic.replace``): the file is read back and its grids' active
-    voxels counted before it replaces ``path``; on any failure an existing ``path`` is left as it was."""
+    voxels counted before it replaces ``path``; on any failure an existing ``path`` is left as it was.  A bake
+    with levels of detail writes each level beside it (``levels.level_path``: sky.lod1.vdb, ...), all with one
+    density scale."""
     path = check_output(path)
     if export.units not in UNITS:
         raise ValueError(f"export units must be one of {', '.join(UNITS)}, got {export.units!r}")
-    vdb = bundled.openvdb()
-    sigma_max = float(result.sigma.max()) if result.sigma.size else 0.0
+    results = [result] + [r for _, r in result.levels]
+    sigma_max = max((float(r.sigma.max()) for r in results if r.sigma.size), default=0.0)
     scale = export.density_scale(sigma_max)
+    for (level, outer) in result.levels:
+        _write_one(outer, check_output(levels.level_path(path, level.number)), _write, export, scale)
+    return _write_one(result, path, _write, export, scale)
+
+
+def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float) -> Path:
+    vdb = bundled.openvdb()
     grids = [_grid(vdb, "density", result.origins, result.sigma * np.float32(scale), result.sky, export.units),
              _grid(vdb, "mu", result.origins, result.mu, result.sky, export.units)]
     if export.velocity:

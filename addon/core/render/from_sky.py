@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from .. import bake as bake_mod
+from .. import levels
 from .. import model as model_mod
 from . import phase as ph
 from . import renderer as R
@@ -35,16 +36,25 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
     the model itself, for renders that evaluate it at every sample (``RenderSettings.procedural``)."""
     volumes = []
     model = None
+    places = []                 # levels of detail: their levels.record
     if sky.genres:
         result = baked or bake_mod.bake(sky, progress=progress)
-        if len(result.origins):
-            volumes.append(vol.from_bake(result, sky.memory_budget_gb))
-            if procedural:
-                model = model_mod.of_plan(bake_mod.plan(sky))
+        if procedural and result.levels:
+            raise ValueError("procedural rendering evaluates the model over level 0 only: render a sky with "
+                             "[domain] horizon_km from its grids")
+        for level, r in [(None, result)] + result.levels:
+            if len(r.origins):
+                volumes.append(vol.from_bake(r, sky.memory_budget_gb))
+            if result.levels:
+                places.append(levels.record(level or levels.plan(sky)[0]))
+        if procedural and len(result.origins):
+            model = model_mod.of_plan(bake_mod.plan(sky))
     for ref in sky.volumes:
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale,
                                    budget_gb=sky.memory_budget_gb))
-    return R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model)
+    scene = R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model)
+    scene.levels = places
+    return scene
 
 
 def terrain(sky: Sky) -> None:

@@ -19,7 +19,7 @@ from numba import njit, prange
 from numba.core import types
 from numba.extending import overload
 
-from .. import interpolate
+from .. import interpolate, levels
 from .. import model as model_mod
 from . import atmosphere as atm
 from . import phase as ph
@@ -246,10 +246,18 @@ def j_cl_source(c: int, ray: Ray, sigma_cl: float, diffuse: tuple[float, float, 
 @njit(cache=True)
 def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
     """The light solve's scattered light towards the camera at p, per unit sigma (RGB), trilinear between the
-    coarse cells' centres (light_solve.py)."""
-    o, cell = lighting.scattered_origin, lighting.scattered_cell
-    return interpolate.trilinear_rgb(lighting.scattered, (x - o[0]) / cell - 0.5, (y - o[1]) / cell - 0.5,
-                                     (z - o[2]) / cell - 0.5)
+    coarse cells' centres (light_solve.py), each level's field weighted as its clouds."""
+    r, g, b = 0.0, 0.0, 0.0
+    for f in range(lighting.scattered_dims.shape[0]):
+        w = levels.weight(lighting.scattered_level[f], x, y)
+        if w <= 0.0:
+            continue
+        nx, ny, nz = lighting.scattered_dims[f]
+        o, cell = lighting.scattered_origin[f], lighting.scattered_cell[f]
+        fr, fg, fb = interpolate.trilinear_rgb(lighting.scattered[f, :nx, :ny, :nz], (x - o[0]) / cell - 0.5,
+                                               (y - o[1]) / cell - 0.5, (z - o[2]) / cell - 0.5)
+        r, g, b = r + w * fr, g + w * fg, b + w * fb
+    return r, g, b
 
 
 @njit(cache=True)
@@ -450,14 +458,25 @@ def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Medi
 @njit(cache=True)
 def ground_scattered(lighting: Lighting, x: float, y: float, clear: np.ndarray) -> tuple[float, float, float]:
     """The ground's diffuse irradiance in the multiple-scattering model: the light solve's (sky light and light
-    scattered by the clouds) over its grid, the clear sky's ``clear`` beyond it."""
-    field = lighting.scattered_ground
-    nx, ny = field.shape[0], field.shape[1]
-    o, cell = lighting.scattered_origin, lighting.scattered_cell
-    u, v = (x - o[0]) / cell, (y - o[1]) / cell
-    if u < 0.0 or v < 0.0 or u > nx or v > ny:
-        return clear[0], clear[1], clear[2]
-    return interpolate.bilinear_rgb(field, u - 0.5, v - 0.5)
+    scattered by the clouds) over each level's grid, weighted as the level's clouds, the clear sky's ``clear``
+    beyond the grids and for the rest of the weight."""
+    r, g, b = 0.0, 0.0, 0.0
+    rest = 1.0
+    for f in range(lighting.scattered_dims.shape[0]):
+        w = levels.weight(lighting.scattered_level[f], x, y)
+        if w <= 0.0:
+            continue
+        rest -= w
+        nx, ny = lighting.scattered_dims[f, 0], lighting.scattered_dims[f, 1]
+        o, cell = lighting.scattered_origin[f], lighting.scattered_cell[f]
+        u, v = (x - o[0]) / cell, (y - o[1]) / cell
+        if u < 0.0 or v < 0.0 or u > nx or v > ny:
+            fr, fg, fb = clear[0], clear[1], clear[2]
+        else:
+            fr, fg, fb = interpolate.bilinear_rgb(lighting.scattered_ground[f, :nx, :ny], u - 0.5, v - 0.5)
+        r, g, b = r + w * fr, g + w * fg, b + w * fb
+    rest = max(rest, 0.0)
+    return r + rest * clear[0], g + rest * clear[1], b + rest * clear[2]
 
 
 @njit(cache=True)

@@ -76,6 +76,21 @@ def empty_field() -> Field:
     return Field(np.zeros((1, 1, 1, 3), np.float32), np.zeros((1, 1, 3), np.float32), np.zeros(3), 1.0, {})
 
 
+def stacked(fields: list[Field], places: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """The fields of the levels (``places``: their levels.record) as the Lighting record's ``scattered*`` arrays,
+    padded to the largest."""
+    dims = np.array([f.values.shape[:3] for f in fields], np.int64)
+    values = np.zeros((len(fields), *dims.max(axis=0), 3), np.float32)
+    ground = np.zeros((len(fields), *dims[:, :2].max(axis=0), 3), np.float32)
+    for n, (f, (nx, ny, nz)) in enumerate(zip(fields, dims)):
+        values[n, :nx, :ny, :nz] = f.values
+        ground[n, :nx, :ny] = f.ground
+    return {"scattered": values, "scattered_ground": ground,
+            "scattered_origin": np.array([f.origin for f in fields], float),
+            "scattered_cell": np.array([f.cell for f in fields], float), "scattered_dims": dims,
+            "scattered_level": np.array(places, float).reshape(len(fields), -1)}
+
+
 @njit(inline="always", cache=True)
 def _uniform(state: np.uint64) -> tuple[np.uint64, float]:
     """splitmix64: the next state and a float in (0, 1)."""
@@ -367,14 +382,16 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
 
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
-          preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1) -> Field:
-    """The scattered light of one frame over the clouds' box, down to the ground at ``ground_z``, seen from
-    ``camera``: the sun (towards ``sun_direction``, irradiance ``l_sun_cl`` at the clouds) and a uniform sky of
-    ``sky_radiance`` (RGB); the photons scatter by Henyey-Greenstein of mean cosine g, the camera sees them through
-    ``phase``."""
+          preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
+          box: tuple[np.ndarray, np.ndarray] | None = None) -> Field:
+    """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
+    detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
+    irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
+    Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
-    lo = np.array(clouds.box_min, float) - cell
-    hi = np.array(clouds.box_max, float) + cell
+    lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
+    lo = np.array(lo, float) - cell
+    hi = np.array(hi, float) + cell
     lo[2] = min(ground_z, float(clouds.box_min[2]))
     dims = np.ceil((hi - lo) / cell).astype(np.int64)
     scale = (np.prod(dims, dtype=float) / (float(preset["light_max_mcells"]) * 1e6)) ** (1.0 / 3.0)

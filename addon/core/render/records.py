@@ -35,12 +35,16 @@ class Lighting(NamedTuple):
     l_sun_cl: np.ndarray        # (3,) sunlight reaching the clouds, L_sun^cl
     ambient: np.ndarray         # (3,) ambient sky light at the clouds, A
     air_transmittance: np.ndarray   # (heights, angles, 3) sun transmittance of the air, T_atm(p, sun)
-    # The light solve (multiple scattering, light_solve.py) on a coarse grid whose cell (i, j, k) spans
-    # scattered_origin + (i, j, k) * scattered_cell, and on the ground under it.
-    scattered: np.ndarray       # (nx, ny, nz, 3) float32: scattered light towards the camera per unit sigma
-    scattered_ground: np.ndarray    # (nx, ny, 3) float32: the ground's scattered and sky irradiance
-    scattered_origin: np.ndarray    # (3,)
-    scattered_cell: float
+    # The light solve (multiple scattering, light_solve.py), one field per level of detail (levels.py; one for a
+    # sky without levels): field f's cell (i, j, k) spans scattered_origin[f] + (i, j, k) * scattered_cell[f],
+    # over scattered_dims[f] cells of the padded arrays, and the ground under it; the fields are weighted as
+    # their levels' clouds (levels.weight of scattered_level[f]).
+    scattered: np.ndarray       # (F, nx, ny, nz, 3) float32: scattered light towards the camera per unit sigma
+    scattered_ground: np.ndarray    # (F, nx, ny, 3) float32: the ground's scattered and sky irradiance
+    scattered_origin: np.ndarray    # (F, 3)
+    scattered_cell: np.ndarray      # (F,)
+    scattered_dims: np.ndarray      # (F, 3) int64
+    scattered_level: np.ndarray     # (F, levels.RECORD_SIZE)
 
 
 class ShadowVolume(NamedTuple):

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import levels
 from .. import model as model_mod
 from ..genres import DATA_DIR
 from ..grid import BRICK
@@ -119,6 +120,8 @@ class RenderScene:
     volumes: list = field(default_factory=list)
     terrain: Terrain = None         # a height field (extent_x and extent_y set), or None
     procedural: object = None       # the clouds' model (core.model.Model), for renders with settings.procedural
+    # Levels of detail (core.levels): each level's levels.record; empty for a sky of one level.
+    levels: list = field(default_factory=list)
     # The last light solve, reused by the next render of this scene while its inputs are the same (the viewport's
     # refinement passes, a second render of one frame).
     light_cache: dict = field(default_factory=dict, repr=False)
@@ -249,10 +252,10 @@ def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolum
     t_ref = np.ones(3)
     if settings.atmosphere:
         atm.lut_transmittance(lut, ref[0], ref[1], ref[2], *direction, t_ref)
-    none = light_solve.empty_field()
+    none = light_solve.stacked([light_solve.empty_field()], [levels.WHOLE])
     lighting = records.Lighting(direction, e_sun, math.cos(sun.angular_radius),
                                 2.0 * math.pi * (1.0 - math.cos(sun.angular_radius)), e_sun * t_ref, np.zeros(3), lut,
-                                none.values, none.ground, none.origin, none.cell)
+                                **none)
     albedo = np.asarray(settings.ground_albedo, float)
     sky_irradiance = np.zeros(3)
     if settings.atmosphere and (settings.ambient or settings.ground):
@@ -299,15 +302,22 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
            *(tuple(np.asarray(a, float)) for a in (lighting.sun_direction, lighting.l_sun_cl, sky_irradiance, albedo)),
            p.kind, tuple(p.params), p.values.tobytes(),
            tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m")))
-    field = scene.light_cache.get(key)
-    if field is None:
+    # One solve per level of detail, over the level's rectangle and its band at the level's cells, through all
+    # the clouds (one solve over the clouds' box for a sky without levels).
+    places = scene.levels or [levels.WHOLE]
+    fields = scene.light_cache.get(key)
+    if fields is None:
         scene.light_cache.clear()
-        field = light_solve.solve(packed.clouds, model, packed.min_voxel, camera, lighting.sun_direction,
-                                  lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
-                                  ph.mean_cosine(p, 20001), preset, ground_z)
-        scene.light_cache[key] = field
-    return lighting._replace(scattered=field.values, scattered_ground=field.ground, scattered_origin=field.origin,
-                             scattered_cell=field.cell)
+        fields = []
+        for place in places:
+            box, voxel = None, packed.min_voxel
+            if scene.levels:
+                box, voxel = levels.reach(place, packed.clouds.box_min, packed.clouds.box_max), place[levels.VOXEL]
+            fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
+                                            lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
+                                            ph.mean_cosine(p, 20001), preset, ground_z, box=box))
+        scene.light_cache[key] = fields
+    return lighting._replace(**light_solve.stacked(fields, places))
 
 
 def _procedural(scene: RenderScene, settings: RenderSettings) -> Model | None:

@@ -1,0 +1,228 @@
+"""Levels of detail: a sky's domain continued to its horizon by rings of coarser voxels.
+
+Level 0 is the sky's own domain.  Level k is the domain's rectangle scaled 2^k times about its centre, of voxels
+2^k times the domain's, over the same heights: each level has as many voxels across as the domain and 2^k times
+fewer heights, so the bake's cost grows with the number of levels, the logarithm of the extent.
+``[domain] horizon_km`` asks for levels until the nearest edge is that far from the centre.
+
+Where two levels meet they are cross-faded over a band just inside the inner level's edge (BLEND of its smaller
+half-width): the inner level's sigma is multiplied by 1 - w and the outer level's by w, w rising from 0 to 1 across
+the band, so the sum the renderer reads has no seam; the outer level is 0 inside the band.  The last level fades
+out over its whole ring, so the sky thins out towards the horizon instead of ending at an edge.
+
+A coarse level cannot hold the noise's finest octaves: octaves with features under DETAIL of its voxel count as
+their mean (``Domain.detail_m``, read by ``layer.density``), and each voxel averages min(2^k, 8) heights (a box
+filter over its height), so a layer thinner than the voxel keeps its optical depth instead of falling between the
+voxel centres.  benchmarks/levels.py and tests/test_levels.py measure what this keeps of the mean density.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .grid import BRICK
+
+if TYPE_CHECKING:
+    from .bake import BakeResult
+    from .sky import Sky
+
+BLEND = 0.125           # the band where two levels cross-fade, as a fraction of the inner level's half-width
+DETAIL = 0.5            # a coarse level leaves out noise features under this fraction of its voxel
+MAX_LEVELS = 12
+REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
+
+
+class Level(NamedTuple):
+    number: int
+    sky: Sky                            # the sky over this level's domain (name "<name>_lod<k>" beyond level 0)
+    inner: tuple | None                 # (x0, x1, y0, y1) of the level inside it; None for level 0
+    fade_out: bool                      # whether it fades out at its own edge (every level, when there are levels)
+    last: bool = False                  # the outermost level, which fades out over its whole ring
+
+
+def plan(sky: Sky) -> list[Level]:
+    """The sky's levels, level 0 first; only level 0 without ``domain.horizon_km``."""
+    d = sky.domain
+    horizon = 1000.0 * float(getattr(d, "horizon_km", 0.0) or 0.0)
+    if horizon <= 0.0 or not sky.genres:
+        return [Level(0, sky, None, False)]
+    cx, cy = 0.5 * (d.x[0] + d.x[1]), 0.5 * (d.y[0] + d.y[1])
+    hx, hy = 0.5 * (d.x[1] - d.x[0]), 0.5 * (d.y[1] - d.y[0])
+    pinned = _pin_maps(sky)
+    levels = [Level(0, pinned, None, False)]
+    k = 0
+    while min(hx, hy) * 2 ** k < horizon:
+        k += 1
+        if k > MAX_LEVELS:
+            raise ValueError(f"domain.horizon_km = {horizon / 1000.0:g} needs more than {MAX_LEVELS} levels around "
+                             f"this domain; widen the domain or bring the horizon nearer")
+        s = 2.0 ** k
+        domain = dataclasses.replace(d, x=(cx - s * hx, cx + s * hx), y=(cy - s * hy, cy + s * hy),
+                                     voxel_size=d.voxel_size * s, horizon_km=0.0,
+                                     detail_m=DETAIL * d.voxel_size * s)
+        inner = (cx - s * hx / 2, cx + s * hx / 2, cy - s * hy / 2, cy + s * hy / 2)
+        levels.append(Level(k, dataclasses.replace(pinned, domain=domain, name=f"{sky.name}_lod{k}"), inner, False))
+    return [level._replace(fade_out=True, last=level is levels[-1]) for level in levels]
+
+
+def _pin_maps(sky: Sky) -> Sky:
+    """The sky with its maps' extents made explicit: a map without an extent covers the level-0 domain, not every
+    level's (the coverage beyond a map follows its ``outside`` rule)."""
+    d = sky.domain
+    genres = []
+    for g in sky.genres:
+        c = g.coverage
+        if c.source in ("image", "array", "keys") and (c.extent_x is None or c.extent_y is None):
+            c = dataclasses.replace(c, extent_x=c.extent_x or tuple(d.x), extent_y=c.extent_y or tuple(d.y))
+        genres.append(dataclasses.replace(g, coverage=c))
+    terrain = sky.terrain
+    if terrain.source != "none" and (terrain.extent_x is None or terrain.extent_y is None):
+        terrain = dataclasses.replace(terrain, extent_x=terrain.extent_x or tuple(d.x),
+                                      extent_y=terrain.extent_y or tuple(d.y))
+    return dataclasses.replace(sky, genres=genres, terrain=terrain, domain=dataclasses.replace(d, horizon_km=0.0))
+
+
+# A level's place as the kernels read it: its rectangle, whether it fades out at its edge, its voxel, and the
+# rectangle of the level inside it (if any) with that level's voxel.
+(X0, X1, Y0, Y1, FADE_OUT, VOXEL, HAS_INNER, INNER_X0, INNER_X1, INNER_Y0, INNER_Y1, INNER_VOXEL) = range(12)
+RECORD_SIZE = 12
+# The last level fades out over its whole ring (from the level inside it to its edge), not a narrow band: seen
+# from the ground, a sheet's end then thins out over degrees above the horizon instead of drawing a line.
+LAST_FADE = 0.5
+WHOLE = np.zeros(RECORD_SIZE)           # a single level: weight 1 everywhere
+
+
+def record(level: Level) -> np.ndarray:
+    d = level.sky.domain
+    r = np.zeros(RECORD_SIZE)
+    r[[X0, X1, Y0, Y1]] = d.x[0], d.x[1], d.y[0], d.y[1]
+    # FADE_OUT: the width of the band it fades out over, as a fraction of its smaller half-width (0: none).
+    r[FADE_OUT], r[VOXEL] = (LAST_FADE if level.last else BLEND) if level.fade_out else 0.0, d.voxel_size
+    if level.inner is not None:
+        r[HAS_INNER] = 1.0
+        r[[INNER_X0, INNER_X1, INNER_Y0, INNER_Y1]] = level.inner
+        r[INNER_VOXEL] = d.voxel_size / 2.0
+    return r
+
+
+def reach(r: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The box of a level's light solve: its rectangle and REACH of its half-width around it, over the clouds'
+    heights (``box_min``, ``box_max``).  Light enters a solve's box through its sides unshadowed by the clouds
+    beyond them: with only the cross-fade band around it, level 0's scattered light doubled towards the band
+    (a sheet's, measured), and a bright seam showed there."""
+    margin = REACH * 0.5 * min(r[X1] - r[X0], r[Y1] - r[Y0])
+    lo = np.array([max(r[X0] - margin, box_min[0]), max(r[Y0] - margin, box_min[1]), box_min[2]])
+    hi = np.array([min(r[X1] + margin, box_max[0]), min(r[Y1] + margin, box_max[1]), box_max[2]])
+    return lo, hi
+
+
+@njit(inline="always", cache=True)
+def _ramp(e: float, start: float, end: float) -> float:
+    """0 at e <= start, 1 at e >= end, smoothstep between."""
+    t = min(1.0, max(0.0, (e - start) / max(end - start, 1e-9)))
+    return t * t * (3.0 - 2.0 * t)
+
+
+@njit(inline="always", cache=True)
+def _outside(x: float, y: float, x0: float, x1: float, y0: float, y1: float) -> float:
+    """How far (x, y) lies outside a rectangle along the nearer axis (negative inside)."""
+    return max(abs(x - 0.5 * (x0 + x1)) - 0.5 * (x1 - x0), abs(y - 0.5 * (y0 + y1)) - 0.5 * (y1 - y0))
+
+
+@njit(cache=True)
+def weight(r: np.ndarray, x: float, y: float) -> float:
+    """The weight of a level's clouds (and light) at (x, y): it fades in across the band inside the level it
+    surrounds and out across the band inside its own edge; each level's clouds reach one of its voxels past its
+    last voxel centres, so they are wholly faded by then."""
+    w = 1.0
+    if r[HAS_INNER] > 0.0:
+        band = BLEND * 0.5 * min(r[INNER_X1] - r[INNER_X0], r[INNER_Y1] - r[INNER_Y0])
+        w *= _ramp(_outside(x, y, r[INNER_X0], r[INNER_X1], r[INNER_Y0], r[INNER_Y1]), -band, -2.0 * r[INNER_VOXEL])
+    if r[FADE_OUT] > 0.0:
+        band = r[FADE_OUT] * 0.5 * min(r[X1] - r[X0], r[Y1] - r[Y0])
+        w *= 1.0 - _ramp(_outside(x, y, r[X0], r[X1], r[Y0], r[Y1]), -band, -2.0 * r[VOXEL])
+    return w
+
+
+@njit(cache=True)
+def _column_weights(r: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+    for m in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            for j in range(out.shape[2]):
+                out[m, i, j] = weight(r, x[m, i], y[m, j])
+
+
+def bake(sky: Sky, bake_one: Callable[[Sky], BakeResult]) -> list[tuple[Level, BakeResult]]:
+    """Every level with its bake, level 0 first, each weighted for its place (``weight``) and each coarse level
+    averaged over its voxels' heights; ``bake_one(sky)`` bakes one domain."""
+    levels = plan(sky)
+    if len(levels) == 1:
+        return [(levels[0], bake_one(levels[0].sky))]
+    return [(level, _weighted(_filtered(level, bake_one), level)) for level in levels]
+
+
+def samples(number: int) -> tuple[int, int]:
+    """Samples per voxel of level ``number``, across and along z: one across (the noise finer than the voxel is
+    left out instead, ``detail_m``: four across cost four times the bake and kept the mean no better than the
+    sampling noise of the levels' columns), and as many heights as level-0 voxels span it, at most 8."""
+    return (1, 1) if number == 0 else (1, min(2 ** number, 8))
+
+
+def _filtered(level: Level, bake_one: Callable[[Sky], BakeResult]) -> BakeResult:
+    """The level's bake averaged over samples() points per voxel: bakes of the same grid shifted by fractions of a
+    voxel, summed brick by brick (a box filter over the voxel)."""
+    across, heights = samples(level.number)
+    d = level.sky.domain
+    if across * heights == 1:
+        return bake_one(level.sky)
+
+    def offset(j: int, n: int) -> float:
+        return ((j + 0.5) / n - 0.5) * d.voxel_size
+    parts = []
+    for i in range(across):
+        for j in range(across):
+            for k in range(heights):
+                dx, dy, dz = offset(i, across), offset(j, across), offset(k, heights)
+                domain = dataclasses.replace(d, x=(d.x[0] + dx, d.x[1] + dx), y=(d.y[0] + dy, d.y[1] + dy),
+                                             z=(d.z[0] + dz, d.z[1] + dz))
+                parts.append(bake_one(dataclasses.replace(level.sky, domain=domain)))
+    origins = np.concatenate([p.origins for p in parts])
+    keys, where = np.unique(origins, axis=0, return_inverse=True)
+    where = where.reshape(-1)
+    sigma = np.zeros((len(keys), BRICK, BRICK, BRICK), np.float64)
+    sigma_mu = np.zeros_like(sigma)
+    np.add.at(sigma, where, np.concatenate([p.sigma for p in parts]))
+    np.add.at(sigma_mu, where, np.concatenate([p.sigma * p.mu for p in parts]))
+    mu = np.divide(sigma_mu, sigma, out=np.zeros_like(sigma), where=sigma > 0)
+    first = parts[0]
+    return dataclasses.replace(first, sky=level.sky, origins=keys.astype(first.origins.dtype),
+                               sigma=(sigma / len(parts)).astype(np.float32), mu=mu.astype(np.float32),
+                               velocity=None, stats={**first.stats, "samples_per_voxel": len(parts)},
+                               warnings=sorted({w for p in parts for w in p.warnings}))
+
+
+def _weighted(result: BakeResult, level: Level) -> BakeResult:
+    """The bake with sigma multiplied by the level's weight at each voxel column; bricks left empty are dropped."""
+    if not len(result.origins):
+        return result
+    d = result.sky.domain
+    local = (np.arange(BRICK) + 0.5) * d.voxel_size
+    x = d.x[0] + result.origins[:, 0:1] * d.voxel_size + local          # (M, 8) column centres
+    y = d.y[0] + result.origins[:, 1:2] * d.voxel_size + local
+    w = np.empty((len(x), BRICK, BRICK))
+    _column_weights(record(level), x, y, w)
+    sigma = result.sigma * w.astype(np.float32)[..., None]
+    keep = sigma.reshape(len(sigma), -1).max(axis=1) > 0
+    return dataclasses.replace(result, origins=result.origins[keep], sigma=np.ascontiguousarray(sigma[keep]),
+                               mu=result.mu[keep], velocity=None if result.velocity is None else result.velocity[keep])
+
+
+def level_path(path: Path, number: int) -> Path:
+    """Where level ``number`` of a bake written to ``path`` goes: sky.vdb, sky.lod1.vdb, sky.lod2.vdb, ..."""
+    path = Path(path)
+    return path if number == 0 else path.with_name(f"{path.stem}.lod{number}{path.suffix}")

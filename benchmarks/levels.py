@@ -1,0 +1,88 @@
+"""Levels of detail benchmark (not a test): the mixed sky's genres over 40, 100, 200 and 400 km.
+
+    .venv/bin/python benchmarks/levels.py [--quick]
+
+Each case runs in its own process (its peak memory is the process's): bake time, peak resident memory, active
+voxels over all levels, and the 1360x960 `default` render time from the sky's own camera and from the ground
+looking at the horizon.  Prints a table, writes benchmarks/results/levels.json and docs/horizon_400km.png (the
+400 km sky from the ground).
+"""
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+RESULTS = ROOT / "benchmarks" / "results"
+SKY = ROOT / "examples" / "mixed_sky.toml"
+# Widths of the sky (km) and the horizon_km that gives them around the 40 km domain: levels double its 20 km
+# half-width until it reaches the horizon.
+CASES = {40: 0.0, 100: 50.0, 200: 100.0, 400: 200.0}
+GROUND = {"position": (0.0, -15000.0, 2.0), "target": (0.0, 30000.0, 2.0 + 30000.0 * 0.14), "focal_mm": 14.0}
+
+
+def case(width_km: int, size: tuple[int, int], picture: str | None) -> dict:
+    """One case, in this process."""
+    from addon.core import bake
+    from addon.core import sky as sky_mod
+    from addon.core.render import from_sky, image
+    from addon.core.render import renderer as R
+    sky = sky_mod.load(SKY)
+    sky.domain.horizon_km = CASES[width_km]
+    t0 = time.perf_counter()
+    result = bake.bake(sky)
+    bake_s = time.perf_counter() - t0
+    results = [result] + [r for _, r in result.levels]
+    row = {"width_km": width_km, "horizon_km": CASES[width_km], "levels": len(results), "bake_s": bake_s,
+           "active_voxels": int(sum(int((r.sigma > 0).sum()) for r in results))}
+    scene = from_sky.scene(sky, baked=result)
+    settings = from_sky.settings(sky, quality="default")
+    for view in ("sky_camera", "ground"):
+        if view == "ground":
+            scene.camera = R.Camera.look_at(GROUND["position"], GROUND["target"], focal_mm=GROUND["focal_mm"])
+        t0 = time.perf_counter()
+        out = R.render(scene, settings, *size)
+        row[f"render_{view}_s"] = time.perf_counter() - t0
+        if view == "ground" and picture:
+            image.write(out, picture, exposure_ev=sky.render.exposure_ev)
+    row["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="340 x 240 renders, 40 and 100 km only")
+    parser.add_argument("--case", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--picture", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    size = (340, 240) if args.quick else (1360, 960)
+    if args.case is not None:
+        print(json.dumps(case(args.case, size, args.picture)))
+        return
+    rows = []
+    for width in CASES:
+        if args.quick and width > 100:
+            continue
+        picture = str(ROOT / "docs" / "horizon_400km.png") if width == 400 and not args.quick else None
+        command = [sys.executable, __file__, "--case", str(width)] + (["--quick"] if args.quick else [])
+        out = subprocess.run(command + (["--picture", picture] if picture else []), capture_output=True, text=True,
+                             check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        r = rows[-1]
+        print(f"{r['width_km']:>4} km  levels {r['levels']}  bake {r['bake_s']:6.1f} s  peak {r['peak_rss_gb']:5.2f} GB"
+              f"  active voxels {r['active_voxels']:>11,}  render (sky camera) {r['render_sky_camera_s']:6.1f} s"
+              f"  (ground) {r['render_ground_s']:6.1f} s", flush=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / ("levels_quick.json" if args.quick else "levels.json")).write_text(json.dumps(
+        {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(), "size": size, "rows": rows},
+        indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,141 @@
+"""Levels of detail (core/levels.py): the plan, the cross-fade, the filtered octaves and a sky with no edge."""
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from addon.core import bake, levels, noise, vdb
+from addon.core import sky as sky_mod
+from addon.core.render import from_sky
+from addon.core.render import integrator as it
+from addon.core.render import renderer as R
+from addon.core.render import volumes as V
+
+SHEET = {"seed": 4, "domain": {"x": [-5000.0, 5000.0], "y": [-5000.0, 5000.0], "z": [0.0, 6000.0],
+                               "voxel_size": 100.0, "horizon_km": 60.0},
+         "genres": {"altostratus": {"coverage": 1.0}}}
+
+
+def test_the_levels_double_their_voxels_and_extent_out_to_the_horizon():
+    painted = sky_mod.from_dict(SHEET)
+    painted.genres[0].coverage = sky_mod.Coverage(source="array", array=np.ones((4, 4)))
+    plan = levels.plan(painted)
+    assert [lv.number for lv in plan] == [0, 1, 2, 3, 4]        # 5 km x 2^4 = 80 km >= 60 km, 2^3 short of it
+    for lv in plan:
+        d = lv.sky.domain
+        assert d.voxel_size == 100.0 * 2 ** lv.number and d.x == (-5000.0 * 2 ** lv.number, 5000.0 * 2 ** lv.number)
+        assert d.z == (0.0, 6000.0) and d.horizon_km == 0.0 and lv.fade_out
+        assert d.detail_m == (0.0 if lv.number == 0 else levels.DETAIL * d.voxel_size)
+        assert lv.sky.genres[0].coverage.extent_x == (-5000.0, 5000.0)     # the map stays where it was painted
+    assert plan[1].inner == (-5000.0, 5000.0, -5000.0, 5000.0) and plan[0].inner is None
+    assert len(levels.plan(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": 0.0}}))) == 1
+    with pytest.raises(ValueError, match="more than 12 levels"):
+        levels.plan(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "voxel_size": 1.0, "x": [0.0, 10.0],
+                                                           "horizon_km": 5000.0}}))
+
+
+def test_the_levels_weights_sum_to_one_and_fade_out_beyond_the_last():
+    plan = levels.plan(sky_mod.from_dict(SHEET))
+    r = np.linspace(0.0, 90000.0, 9001)
+    w = np.array([[levels.weight(levels.record(lv), x, 0.3 * x) for x in r] for lv in plan])
+    total = w.sum(axis=0)
+    inside = r < 80000.0 * (1.0 - levels.LAST_FADE)            # short of the last level's fade
+    assert np.allclose(total[inside], 1.0, atol=1e-12)
+    assert total[r >= 80000.0].max() == 0.0 and np.all(np.diff(total[~inside]) <= 1e-12)
+    # Smooth: the steepest step between 10 m samples is the smoothstep's (slope 1.5 over its length) across the
+    # narrowest band, level 0's (625 m, less the 200 m of level 0's reach).
+    assert np.abs(np.diff(w, axis=1)).max() <= 1.01 * 1.5 * 10.0 / (levels.BLEND * 5000.0 - 200.0)
+
+
+def test_the_completed_worley_mean_is_its_measured_value():
+    p = np.random.default_rng(1).uniform(-300.0, 300.0, (1_000_000, 3))
+    assert noise.completed_worley_points(p).mean() == pytest.approx(noise.COMPLETED_WORLEY_MEAN, abs=2e-3)
+
+
+@pytest.mark.parametrize("genre", ["stratocumulus", "altocumulus", "cumulus_mediocris"])
+def test_a_coarse_level_keeps_the_mean_density_of_the_fine_grid(genre):
+    """Level 1 leaves out the octaves finer than half its voxel and averages 2 heights per voxel: its total
+    optical volume (sigma summed over voxel volumes) is the fine grid's within 1 % (measured -0.1 %, +0.2 % and
+    +0.2 %).  Its voxel centres alone, without the heights, miss more."""
+    s = sky_mod.from_dict({"seed": 3, "domain": {"x": [-12800.0, 12800.0], "y": [-12800.0, 12800.0],
+                                                 "z": [0.0, 12000.0], "voxel_size": 100.0},
+                           "genres": {genre: {"coverage": 1.0}}})
+    fine = bake.bake(s)
+    coarse = dataclasses.replace(s.domain, voxel_size=200.0, detail_m=levels.DETAIL * 200.0)
+    filtered = levels._filtered(levels.Level(1, dataclasses.replace(s, domain=coarse), None, False), bake.bake)
+    point = bake.bake(dataclasses.replace(s, domain=coarse))
+    total = float(fine.sigma.astype(float).sum()) * 100.0 ** 3
+    assert total > 0 and filtered.stats["samples_per_voxel"] == 2
+    assert float(filtered.sigma.astype(float).sum()) * 200.0 ** 3 == pytest.approx(total, rel=0.01)
+    assert abs(float(point.sigma.astype(float).sum()) * 200.0 ** 3 / total - 1.0) > \
+        abs(float(filtered.sigma.astype(float).sum()) * 200.0 ** 3 / total - 1.0)
+
+
+def _ground_view(sky, width=12, height=64):
+    """From the ground at the centre, looking north at the horizon: the clouds' transmittance averaged along each
+    row, and each row's elevation (degrees); rows climb from 20 degrees below the horizon to 70 above."""
+    scene = from_sky.scene(sky)
+    scene.camera = R.Camera.look_at((0.0, 0.0, 2.0), (0.0, 10000.0, 2.0 + 10000.0 * np.tan(np.radians(25.0))),
+                                    focal_mm=18.0, sensor_mm=36.0)
+    # The default preset: draft's steps grow with distance (10 % per km), past a layer's thickness far away.
+    out = R.render(scene, R.RenderSettings(quality="default", scattering="paper"), width, height)
+    camera = R.camera_record(scene.camera, width, height)
+    elevation = np.degrees(np.arcsin([it.camera_ray(camera, width, height, width // 2, j)[2] for j in range(height)]))
+    assert np.isfinite(out.rgb).all()
+    return out.transmittance.mean(axis=1), elevation
+
+
+def test_a_sheet_sky_with_levels_reaches_the_horizon_without_an_edge():
+    """Seen from the ground, a sheet baked over its 10 km domain alone stops at the domain's edge, 35 degrees up:
+    its transmittance jumps from one row to the next.  With levels to 60 km it runs on down to a few degrees above
+    the horizon (its clouds lie in a flat frame, so beyond the last level the rays pass under them), where the last
+    level fades out, and no row above steps."""
+    alone, elevation = _ground_view(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": 0.0}}))
+    reached, _ = _ground_view(sky_mod.from_dict(SHEET))
+    high = elevation[1:] > 6.0                          # row pairs above the last level's fade
+    steps_alone, steps = np.abs(np.diff(alone))[high], np.abs(np.diff(reached))[high]
+    edge = int(np.argmax(np.abs(np.diff(alone)) * (elevation[1:] > 6.0)))
+    assert steps_alone.max() > 0.5 and 25.0 < elevation[edge] < 45.0        # the domain's edge
+    assert steps.max() < 0.15, steps.max()
+    assert (reached[(elevation > 6.0) & (elevation < elevation[edge])] < 0.3).all()    # cloud below the edge
+
+
+@pytest.mark.parametrize("scattering", ["paper", "multiple"])
+def test_a_level_boundary_shows_no_seam(scattering):
+    """Looking down on the sheet across level 0's edge (x = 5 km, its band from 4.4 km): the radiance of the
+    image's columns changes there no more than elsewhere.  The same view of the sheet baked without levels
+    shows its edge (measured: a 6 % step in paper, 30 % in multiple, against under 1 % and 6 % elsewhere)."""
+    steps = {}
+    for horizon in (0.0, 60.0):
+        scene = from_sky.scene(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": horizon}}))
+        scene.camera = R.Camera.look_at((5000.0, 0.0, 25000.0), (5000.0, 1.0, 0.0), focal_mm=50.0)
+        settings = R.RenderSettings(quality="default", scattering=scattering,
+                                    preset_overrides={"light_photons_m": 0.5})
+        columns = R.render(scene, settings, 96, 24).rgb[..., 1]
+        columns = columns.mean(axis=0)
+        x = 5000.0 + (np.arange(95) + 1.0 - 48.0) / 96.0 * 0.72 * 20000.0      # between neighbouring columns
+        step = np.abs(np.diff(columns)) / columns.mean()
+        band = (x > 4200.0) & (x < 5200.0)
+        steps[horizon] = step[band].max(), step[~band].max()
+    assert steps[0.0][0] > 2.0 * steps[0.0][1]                  # the edge, without levels
+    assert steps[60.0][0] < steps[60.0][1], steps                # no seam with them
+
+
+def test_a_bake_with_levels_writes_a_file_per_level(tmp_path):
+    (tmp_path / "sheet.toml").write_text(
+        '[domain]\nx = [-2000.0, 2000.0]\ny = [-2000.0, 2000.0]\nz = [0.0, 5000.0]\nvoxel_size = 100.0\n'
+        'horizon_km = 7.0\n[genres.altostratus]\ncoverage = 1.0\n')
+    proc = subprocess.run([sys.executable, "-m", "addon", "bake", tmp_path / "sheet.toml", "-o", tmp_path / "s.vdb"],
+                          cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.glob("*.vdb")) == ["s.lod1.vdb", "s.lod2.vdb", "s.vdb"]
+    assert f"wrote {tmp_path / 's.lod2.vdb'}: level 2, 400 m voxels over 16000 m" in proc.stderr
+    core, lod2 = V.from_vdb(tmp_path / "s.vdb"), V.from_vdb(tmp_path / "s.lod2.vdb")
+    assert core.min_voxel_size() == pytest.approx(100.0) and lod2.min_voxel_size() == pytest.approx(400.0)
+    lo, hi = lod2.world_bounds()
+    assert lo[0] < -7000.0 and hi[0] > 7000.0
+    _, meta = vdb.read_dense(tmp_path / "s.lod1.vdb", shape=(1, 1, 1))
+    assert meta["voxel_size_m"] == 200.0
