@@ -545,13 +545,14 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
     if not sky.domain.horizon_km:
         return _bake_domain(sky, progress, should_cancel, dense, chunk_bricks, cache, velocity)
     t0 = time.perf_counter()
-    first = levels.plan(sky)[0].sky.domain
+    planned = levels.plan(sky)
+    first = planned[0].sky.domain
 
     def bake_one(s: Sky) -> BakeResult:
         own = s.domain == first
         return _bake_domain(s, progress if own else None, should_cancel, dense, chunk_bricks,
                             cache if own else None, velocity and own)
-    (_, core), *outer = levels.bake(sky, bake_one)
+    (_, core), *outer = levels.bake(planned, bake_one)
     core.levels = outer
     core.stats = {**core.stats, "seconds": time.perf_counter() - t0, "levels": len(outer),
                   "voxels_active_levels": [int(np.count_nonzero(r.sigma)) for _, r in outer]}

@@ -48,7 +48,7 @@ class Level(NamedTuple):
 def plan(sky: Sky) -> list[Level]:
     """The sky's levels, level 0 first; only level 0 without ``domain.horizon_km``."""
     d = sky.domain
-    horizon = 1000.0 * float(getattr(d, "horizon_km", 0.0) or 0.0)
+    horizon = 1000.0 * d.horizon_km
     if horizon <= 0.0 or not sky.genres:
         return [Level(0, sky, None, False)]
     cx, cy = 0.5 * (d.x[0] + d.x[1]), 0.5 * (d.y[0] + d.y[1])
@@ -157,10 +157,9 @@ def _column_weights(r: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray
                 out[m, i, j] = weight(r, x[m, i], y[m, j])
 
 
-def bake(sky: Sky, bake_one: Callable[[Sky], BakeResult]) -> list[tuple[Level, BakeResult]]:
-    """Every level with its bake, level 0 first, each weighted for its place (``weight``) and each coarse level
-    averaged over its voxels' heights; ``bake_one(sky)`` bakes one domain."""
-    levels = plan(sky)
+def bake(levels: list[Level], bake_one: Callable[[Sky], BakeResult]) -> list[tuple[Level, BakeResult]]:
+    """Every level (``plan``) with its bake, level 0 first, each weighted for its place (``weight``) and each
+    coarse level averaged over its voxels' heights; ``bake_one(sky)`` bakes one domain."""
     if len(levels) == 1:
         return [(levels[0], bake_one(levels[0].sky))]
     return [(level, _weighted(_filtered(level, bake_one), level)) for level in levels]

@@ -98,7 +98,7 @@ def write(result: BakeResult, path: Path, _write: Callable | None = None, export
     results = [result] + [r for _, r in result.levels]
     sigma_max = max((float(r.sigma.max()) for r in results if r.sigma.size), default=0.0)
     scale = export.density_scale(sigma_max)
-    for (level, outer) in result.levels:
+    for level, outer in result.levels:
         _write_one(outer, check_output(levels.level_path(path, level.number)), _write, export, scale)
     return _write_one(result, path, _write, export, scale)
 

@@ -42,19 +42,17 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
         if procedural and result.levels:
             raise ValueError("procedural rendering evaluates the model over level 0 only: render a sky with "
                              "[domain] horizon_km from its grids")
-        for level, r in [(None, result)] + result.levels:
+        for r in [result] + [r for _, r in result.levels]:
             if len(r.origins):
                 volumes.append(vol.from_bake(r, sky.memory_budget_gb))
-            if result.levels:
-                places.append(levels.record(level or levels.plan(sky)[0]))
+        if result.levels:
+            places = [levels.record(level) for level in levels.plan(sky)]
         if procedural and len(result.origins):
             model = model_mod.of_plan(bake_mod.plan(sky))
     for ref in sky.volumes:
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale,
                                    budget_gb=sky.memory_budget_gb))
-    scene = R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model)
-    scene.levels = places
-    return scene
+    return R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model, levels=places)
 
 
 def terrain(sky: Sky) -> None:

@@ -302,8 +302,8 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
            *(tuple(np.asarray(a, float)) for a in (lighting.sun_direction, lighting.l_sun_cl, sky_irradiance, albedo)),
            p.kind, tuple(p.params), p.values.tobytes(),
            tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m")))
-    # One solve per level of detail, over the level's rectangle and its band at the level's cells, through all
-    # the clouds (one solve over the clouds' box for a sky without levels).
+    # One solve per level of detail, at the level's cells over its rectangle and around it (levels.reach), through
+    # all the clouds; one solve over the clouds' box for a sky without levels.
     places = scene.levels or [levels.WHOLE]
     fields = scene.light_cache.get(key)
     if fields is None:

@@ -277,13 +277,24 @@ def occupancy_dims(shape: tuple[int, ...]) -> tuple[int, ...]:
     return tuple(-(-n // BRICK) for n in shape)
 
 
+@njit(inline="always", cache=True)
+def _voxel(origins: np.ndarray, m: int, n: int, shape: tuple[int, int, int]) -> tuple[int, int, int, int, int, int,
+                                                                                        bool]:
+    """Voxel n (0 to BRICK^3 - 1) of block m: its place (a, b, c) in the block, its index (i, j, k) in the box,
+    and whether it lies inside the box."""
+    a, b, c = n // (BRICK * BRICK), (n // BRICK) % BRICK, n % BRICK
+    i, j, k = origins[m, 0] + a, origins[m, 1] + b, origins[m, 2] + c
+    return a, b, c, i, j, k, 0 <= i < shape[0] and 0 <= j < shape[1] and 0 <= k < shape[2]
+
+
 @njit(cache=True)
 def _touched(origins: np.ndarray, sigma: np.ndarray, shape: tuple[int, int, int], stored: np.ndarray,
              occupied: np.ndarray) -> None:
     """The bricks each block's voxels with sigma > 0 reach, as flat keys over each kind's brick box (-1: none):
-    stored (M, 27), the stored bricks holding the voxel (the brick of its shifted index i + 1, and the brick before
-    when the voxel is that brick's apron); occupied (M, 27), the occupancy bricks within one voxel of it (the
-    trilinear reach).  A block reaches 3 bricks of each kind along each axis at most, from (origin - 1) // BRICK."""
+    stored (M, 27), the stored bricks holding the voxel (those of shifted index i + 1 from (i + 1 - 1) // BRICK to
+    (i + 1) // BRICK: a voxel on a brick's first face is also the brick before's apron); occupied (M, 27), the
+    occupancy bricks within one voxel of it (the trilinear reach).  A block reaches 3 bricks of each kind along
+    each axis at most, from (origin - 1) // BRICK."""
     nx, ny, nz = shape
     sy, sz = ny // BRICK + 1, nz // BRICK + 1
     bx, by, bz = -(-nx // BRICK), -(-ny // BRICK), -(-nz // BRICK)
@@ -291,27 +302,18 @@ def _touched(origins: np.ndarray, sigma: np.ndarray, shape: tuple[int, int, int]
         base = (origins[m, 0] - 1) // BRICK, (origins[m, 1] - 1) // BRICK, (origins[m, 2] - 1) // BRICK
         reach_s = np.zeros((3, 3, 3), np.bool_)
         reach_o = np.zeros((3, 3, 3), np.bool_)
-        for a in range(BRICK):
-            i = origins[m, 0] + a
-            if i < 0 or i >= nx:
+        for n in range(BRICK ** 3):
+            a, b, c, i, j, k, inside = _voxel(origins, m, n, shape)
+            if not inside or not sigma[m, a, b, c] > 0.0:
                 continue
-            for b in range(BRICK):
-                j = origins[m, 1] + b
-                if j < 0 or j >= ny:
-                    continue
-                for c in range(BRICK):
-                    k = origins[m, 2] + c
-                    if k < 0 or k >= nz or not sigma[m, a, b, c] > 0.0:
-                        continue
-                    p, q, r = i + 1, j + 1, k + 1
-                    for si in range(p // BRICK - (1 if p % BRICK == 0 else 0), p // BRICK + 1):
-                        for sj in range(q // BRICK - (1 if q % BRICK == 0 else 0), q // BRICK + 1):
-                            for sk in range(r // BRICK - (1 if r % BRICK == 0 else 0), r // BRICK + 1):
-                                reach_s[si - base[0], sj - base[1], sk - base[2]] = True
-                    for oi in range(max(i - 1, 0) // BRICK, min(i + 1, bx * BRICK - 1) // BRICK + 1):
-                        for oj in range(max(j - 1, 0) // BRICK, min(j + 1, by * BRICK - 1) // BRICK + 1):
-                            for ok in range(max(k - 1, 0) // BRICK, min(k + 1, bz * BRICK - 1) // BRICK + 1):
-                                reach_o[oi - base[0], oj - base[1], ok - base[2]] = True
+            for si in range(i // BRICK, (i + 1) // BRICK + 1):
+                for sj in range(j // BRICK, (j + 1) // BRICK + 1):
+                    for sk in range(k // BRICK, (k + 1) // BRICK + 1):
+                        reach_s[si - base[0], sj - base[1], sk - base[2]] = True
+            for oi in range(max(i - 1, 0) // BRICK, min(i + 1, bx * BRICK - 1) // BRICK + 1):
+                for oj in range(max(j - 1, 0) // BRICK, min(j + 1, by * BRICK - 1) // BRICK + 1):
+                    for ok in range(max(k - 1, 0) // BRICK, min(k + 1, bz * BRICK - 1) // BRICK + 1):
+                        reach_o[oi - base[0], oj - base[1], ok - base[2]] = True
         for n in range(27):
             a, b, c = n // 9, (n // 3) % 3, n % 3
             i, j, k = base[0] + a, base[1] + b, base[2] + c
@@ -350,31 +352,21 @@ def _entry(tiles: np.ndarray, entries: np.ndarray, offset: int, tile_y: int, til
 def _fill(origins: np.ndarray, sigma: np.ndarray, mu: np.ndarray, shape: tuple[int, int, int], tiles: np.ndarray,
           entries: np.ndarray, tile_dims: tuple[int, int, int], base: int, pool_sigma: np.ndarray,
           pool_mu: np.ndarray) -> None:
-    """Write each voxel with sigma > 0 into the stored bricks that hold it (the table's entry - base), at local
-    index i + 1 - BRICK b along each axis (0 to BRICK)."""
-    nx, ny, nz = shape
+    """Write each voxel with sigma > 0 into the stored bricks that hold it (``_touched``; the table's entry -
+    base), at local index i + 1 - BRICK b along each axis (0 to BRICK)."""
     for m in range(origins.shape[0]):
-        for a in range(BRICK):
-            i = origins[m, 0] + a
-            if i < 0 or i >= nx:
+        for n in range(BRICK ** 3):
+            a, b, c, i, j, k, inside = _voxel(origins, m, n, shape)
+            s = sigma[m, a, b, c]
+            if not inside or not s > 0.0:
                 continue
-            for b in range(BRICK):
-                j = origins[m, 1] + b
-                if j < 0 or j >= ny:
-                    continue
-                for c in range(BRICK):
-                    k = origins[m, 2] + c
-                    s = sigma[m, a, b, c]
-                    if k < 0 or k >= nz or not s > 0.0:
-                        continue
-                    u = mu[m, a, b, c]
-                    p, q, r = i + 1, j + 1, k + 1
-                    for bi in range(p // BRICK - (1 if p % BRICK == 0 else 0), p // BRICK + 1):
-                        for bj in range(q // BRICK - (1 if q % BRICK == 0 else 0), q // BRICK + 1):
-                            for bk in range(r // BRICK - (1 if r % BRICK == 0 else 0), r // BRICK + 1):
-                                n = _entry(tiles, entries, 0, tile_dims[1], tile_dims[2], bi, bj, bk) - base
-                                pool_sigma[n, p - BRICK * bi, q - BRICK * bj, r - BRICK * bk] = s
-                                pool_mu[n, p - BRICK * bi, q - BRICK * bj, r - BRICK * bk] = u
+            u = mu[m, a, b, c]
+            for bi in range(i // BRICK, (i + 1) // BRICK + 1):
+                for bj in range(j // BRICK, (j + 1) // BRICK + 1):
+                    for bk in range(k // BRICK, (k + 1) // BRICK + 1):
+                        row = _entry(tiles, entries, 0, tile_dims[1], tile_dims[2], bi, bj, bk) - base
+                        pool_sigma[row, i + 1 - BRICK * bi, j + 1 - BRICK * bj, k + 1 - BRICK * bk] = s
+                        pool_mu[row, i + 1 - BRICK * bi, j + 1 - BRICK * bj, k + 1 - BRICK * bk] = u
 
 
 class _Packed(NamedTuple):
