@@ -159,42 +159,55 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
 
 
 @njit(cache=True)
-def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float) -> float:
-    """Cloud transmittance towards the sun from the light-space shadow volume (1 outside it, on the sun's side
-    or beside it; points beyond it, away from the sun, take the full depth of their column)."""
-    nu, nv, nw = shadow.transmittance.shape
+def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float, first: int = 0) -> float:
+    """Cloud transmittance towards the sun from the finest cascade of the shadow volume (from ``first`` on) that
+    holds the point.  A cascade holds the points of its columns short of its sunward end; its columns start from
+    the coarser cascades, so it adds the clouds beyond it.  Points beyond the last cascade, away from the sun, take
+    the full depth of their column; points beside it or on its sun's side see no clouds."""
+    cascades, nu, nv, nw = shadow.transmittance.shape
     a = shadow.axes
-    fi = (x * a[0, 0] + y * a[0, 1] + z * a[0, 2] - shadow.origin[0]) / shadow.cell
-    fj = (x * a[1, 0] + y * a[1, 1] + z * a[1, 2] - shadow.origin[1]) / shadow.cell
-    fk = (x * a[2, 0] + y * a[2, 1] + z * a[2, 2] - shadow.origin[2]) / shadow.step
-    if fi < 0.0 or fj < 0.0 or fi > nu - 1 or fj > nv - 1 or fk >= nw - 1:
-        return 1.0
-    return min(1.0, max(0.0, interpolate.trilinear(shadow.transmittance, fi, fj, fk)))
+    pu = x * a[0, 0] + y * a[0, 1] + z * a[0, 2]
+    pv = x * a[1, 0] + y * a[1, 1] + z * a[1, 2]
+    pw = x * a[2, 0] + y * a[2, 1] + z * a[2, 2]
+    for c in range(first, cascades):
+        fi = (pu - shadow.origin[c, 0]) / shadow.cell[c]
+        fj = (pv - shadow.origin[c, 1]) / shadow.cell[c]
+        fk = (pw - shadow.origin[c, 2]) / shadow.step[c]
+        if fi < 0.0 or fj < 0.0 or fi > nu - 1 or fj > nv - 1 or fk >= nw - 1:
+            continue
+        if fk < 0.0 and c < cascades - 1:
+            continue            # clouds of a coarser cascade may lie between the point and this one
+        return min(1.0, max(0.0, interpolate.trilinear(shadow.transmittance[c], fi, fj, fk)))
+    return 1.0
 
 
 @njit(parallel=True, cache=True)
-def build_shadow(values: np.ndarray, shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> None:
-    """Fill the light-space shadow volume ``values`` (shadow.transmittance itself: numba's parallel loops lose
-    writes made through a record's fields): each column is one sun ray, integrated from its sunward end."""
+def build_shadow(values: np.ndarray, cascade: int, shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> None:
+    """Fill cascade ``cascade`` of the light-space shadow volume, ``values`` (shadow.transmittance[cascade] itself:
+    numba's parallel loops lose writes made through a record's fields), after the coarser cascades: each column is
+    one sun ray, integrated from its sunward end, where it takes the coarser cascades' transmittance."""
     nu, nv, nw = values.shape
     a = shadow.axes
-    step = shadow.step
+    cell, step = shadow.cell[cascade], shadow.step[cascade]
+    u0, v0, w0 = shadow.origin[cascade, 0], shadow.origin[cascade, 1], shadow.origin[cascade, 2]
     for col in prange(nu * nv):
         i, j = col // nv, col % nv
-        cu = shadow.origin[0] + i * shadow.cell
-        cv = shadow.origin[1] + j * shadow.cell
+        cu = u0 + i * cell
+        cv = v0 + j * cell
         bx = cu * a[0, 0] + cv * a[1, 0]
         by = cu * a[0, 1] + cv * a[1, 1]
         bz = cu * a[0, 2] + cv * a[1, 2]
+        w = w0 + (nw - 1) * step
+        start = shadow_lookup(shadow, bx + w * a[2, 0], by + w * a[2, 1], bz + w * a[2, 2], cascade + 1)
         tau = 0.0
-        values[i, j, nw - 1] = 1.0
+        values[i, j, nw - 1] = start
         for k in range(nw - 2, -1, -1):
-            w = shadow.origin[2] + (k + 0.5) * step
+            w = w0 + (k + 0.5) * step
             x, y, z = bx + w * a[2, 0], by + w * a[2, 1], bz + w * a[2, 2]
             if vol.occupied(clouds, x, y, z):
                 s, _ = cloud_values(clouds, model, x, y, z)
                 tau += s * step
-            values[i, j, k] = math.exp(-tau)
+            values[i, j, k] = start * math.exp(-tau)
 
 
 @njit(inline="always", cache=True)

@@ -182,33 +182,50 @@ def fibonacci_directions(n: int, upper_only: bool = False) -> np.ndarray:
 SHADOW_KEYS = ("cloud_shadows", "air_shadows", "ground_shadows")
 
 
-def shadow_volume(packed: PackedVolumes, model: Model | None, sun: np.ndarray,
-                  preset: dict[str, float | str]) -> ShadowVolume:
-    """The light-space shadow volume of the clouds: cloud transmittance towards the sun on a grid whose columns
-    are sun rays (so each column is integrated exactly, with no smearing between columns)."""
+def shadow_volume(packed: PackedVolumes, model: Model | None, sun: np.ndarray, preset: dict[str, float | str],
+                  places: list[np.ndarray] | None = None, ground_z: float = 0.0) -> ShadowVolume:
+    """The light-space shadow volume of the clouds: cloud transmittance towards the sun on grids whose columns are
+    sun rays (so each column is integrated exactly, with no smearing between columns).  With levels of detail
+    (``places``, their levels.record) one cascade per level, over the level's rectangle down to the ground at
+    ``ground_z`` with the level's voxel, the last over all the clouds; without, one over the clouds' box."""
     w = np.asarray(sun, float)
     a = np.array([0.0, 0.0, 1.0]) if abs(w[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
     u = np.cross(a, w)
     u /= np.linalg.norm(u)
     v = np.cross(w, u)
+    axes = np.stack([u, v, w])
     c = packed.clouds
-    corners = np.array([[x, y, z] for x in (c.box_min[0], c.box_max[0]) for y in (c.box_min[1], c.box_max[1])
-                        for z in (c.box_min[2], c.box_max[2])])
-    cell = preset["shadow_voxels"] * packed.min_voxel
-    step = preset["shadow_step_voxels"] * packed.min_voxel
-    light = corners @ np.stack([u, v, w], axis=1)           # the box's corners in light space
-    lo, hi = light.min(axis=0) - cell, light.max(axis=0) + cell
+    boxes = [(c.box_min, c.box_max)]
+    if places:
+        bottom = min(ground_z, float(c.box_min[2]))
+        boxes = [(np.array([max(r[levels.X0], c.box_min[0]), max(r[levels.Y0], c.box_min[1]), bottom]),
+                  np.array([min(r[levels.X1], c.box_max[0]), min(r[levels.Y1], c.box_max[1]), c.box_max[2]]))
+                 for r in places[:-1]]
+        boxes.append((np.array([*c.box_min[:2], bottom]), c.box_max))
+    cells = preset["shadow_voxels"] * packed.min_voxel * 2.0 ** np.arange(len(boxes))
+    steps = preset["shadow_step_voxels"] * packed.min_voxel * 2.0 ** np.arange(len(boxes))
+    spans = []
+    for (lo, hi), cell in zip(boxes, cells):
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        light = corners @ axes.T                            # the box's corners in light space
+        spans.append((light.min(axis=0) - cell, light.max(axis=0) + cell))
 
-    def dims_for(cell: float, step: float) -> list[int]:
-        return [int(math.ceil(extent / size)) + 1 for extent, size in zip(hi - lo, (cell, cell, step))]
+    def dims_for(scale: float) -> list[int]:
+        """Nodes along u, v, w that hold every cascade's box (cascades share their shape)."""
+        sizes = [np.array([cell, cell, step]) * scale for cell, step in zip(cells, steps)]
+        return [max(int(math.ceil(e)) + 1 for e in column)
+                for column in zip(*[(hi - lo) / size for (lo, hi), size in zip(spans, sizes)])]
 
-    dims = dims_for(cell, step)
-    scale = (np.prod(dims, dtype=float) / (preset["shadow_max_mnodes"] * 1e6)) ** (1.0 / 3.0)
-    if scale > 1.0:                                   # keep the table within memory
-        cell, step = cell * scale, step * scale
-        dims = dims_for(cell, step)
-    shadow = records.ShadowVolume(np.ones(dims, np.float32), lo, float(cell), float(step), np.stack([u, v, w]))
-    it.build_shadow(shadow.transmittance, shadow, c, model)
+    dims = dims_for(1.0)
+    scale = (len(boxes) * np.prod(dims, dtype=float) / (preset["shadow_max_mnodes"] * 1e6)) ** (1.0 / 3.0)
+    if scale <= 1.0:
+        scale = 1.0
+    else:                                   # keep the cascades within memory (and their build time)
+        dims = dims_for(scale)
+    shadow = records.ShadowVolume(np.ones([len(boxes)] + dims, np.float32), np.array([lo for lo, _ in spans]),
+                                  cells * scale, steps * scale, axes)
+    for cascade in range(len(boxes) - 1, -1, -1):
+        it.build_shadow(shadow.transmittance[cascade], cascade, shadow, c, model)
     return shadow
 
 
@@ -272,16 +289,16 @@ def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolum
             it.sky_radiance(ref.copy(), dirs, *clear, records.flat_ground(albedo, sky_irradiance),
                             records.empty_clouds(), records.no_phase(), radiance)
             lighting = lighting._replace(ambient=radiance.mean(axis=0))              # average over the sphere
+    terrain = scene.terrain if settings.ground else None
+    ground = ground_record(terrain, albedo, sky_irradiance)
     shadow = records.no_shadow()
     users = [k for k in SHADOW_KEYS if preset[k] == "volume" and (k != "air_shadows" or settings.mode == "full")]
     if packed.count and st.clouds and users:
-        shadow = shadow_volume(packed, model, direction, preset)
-        if shadow.cell > MAX_SHADOW_COARSENING * preset["shadow_voxels"] * packed.min_voxel:
+        shadow = shadow_volume(packed, model, direction, preset, scene.levels, ground.h_min if ground.terrain else 0.0)
+        if shadow.cell[0] > MAX_SHADOW_COARSENING * preset["shadow_voxels"] * packed.min_voxel:
             # The memory cap made the volume too coarse for this scene (very wide or very fine volumes):
             # cloud samples march exact sun rays instead.
             st = st._replace(exact_cloud_shadow=True)
-    terrain = scene.terrain if settings.ground else None
-    ground = ground_record(terrain, albedo, sky_irradiance)
     if st.multiple and packed.count and st.clouds:
         lighting = _light_solve(scene, settings, lighting, packed, model, ground,
                                 sky_irradiance if settings.ambient else np.zeros(3), preset)
@@ -309,13 +326,14 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     if fields is None:
         scene.light_cache.clear()
         fields = []
-        for place in places:
-            box, voxel = None, packed.min_voxel
+        for number, place in enumerate(places):
+            box, voxel, level_preset = None, packed.min_voxel, preset
             if scene.levels:
                 box, voxel = levels.reach(place, packed.clouds.box_min, packed.clouds.box_max), place[levels.VOXEL]
+                level_preset = {**preset, "light_photons_m": preset["light_photons_m"] * levels.photons(number)}
             fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
-                                            ph.mean_cosine(p, 20001), preset, ground_z, box=box))
+                                            ph.mean_cosine(p, 20001), level_preset, ground_z, box=box))
         scene.light_cache[key] = fields
     return lighting._replace(**light_solve.stacked(fields, places))
 
