@@ -109,10 +109,11 @@ def test_terrain_mesh_object_lifts_a_low_genre(blender, empty_scene, tmp_path):
     assert raised - flat == pytest.approx(g.terrain_follow * 200.0, abs=50.0)
 
 
-def _engine_scene(blender, scene, tmp_path):
+def _engine_scene(blender, scene, tmp_path, horizon_km=0.0):
     import math
     s = _setup(scene, tmp_path)
     s.z_range = (0.0, 2500.0)
+    s.horizon_km = horizon_km
     blender.ops.multigenre.add_genre(genre="cumulus")
     assert blender.ops.multigenre.bake() == {"FINISHED"}
     cam = blender.data.objects.new("Camera", blender.data.cameras.new("Camera"))
@@ -148,6 +149,52 @@ def test_render_engine_renders_the_scene_like_the_core(blender, empty_scene, tmp
     scene = mod.render_scene(empty_scene, depsgraph, 48, 32)
     out = renderer.render(scene, mod.settings(empty_scene), 48, 32)
     np.testing.assert_allclose(pixels, out.rgb[::-1], rtol=1e-4, atol=1e-7)
+
+
+def test_a_sky_with_levels_bakes_a_volume_per_level_and_the_engine_renders_them_as_the_core(blender, empty_scene,
+                                                                                           tmp_path):
+    """Horizon (km) continues the 1.6 km domain in levels out to 3 km: the bake makes a Volume object per level
+    (children of the sky's, with the cloud material), the engine reads them as levels, and its image is the
+    core's of the same sky; a bake without levels removes them, and the sky file keeps the setting."""
+    from addon.core import levels
+    from addon.core import sky as sky_mod
+    from addon.core.render import from_sky, renderer
+    s = _engine_scene(blender, empty_scene, tmp_path, horizon_km=3.0)
+    obj = s.volume_object
+    children = sorted(obj.children, key=lambda o: o.name)
+    assert [c.name for c in children] == ["Multigenre Sky LOD1", "Multigenre Sky LOD2"]
+    for number, child in enumerate(children, 1):
+        assert child.type == "VOLUME" and child.data.filepath.endswith(f"sky.lod{number}.vdb")
+        assert {g.name for g in child.data.grids} == {"density", "mu"}
+        assert child.data.materials[0].name == "Multigenre Cloud"
+        assert np.allclose(np.array(child.matrix_world), np.array(obj.matrix_world))
+    mod = __import__("bl_ext.dev.multigenre_clouds.addon.blender.engine.export", fromlist=["export"])
+    depsgraph = blender.context.evaluated_depsgraph_get()
+    scene = mod.render_scene(empty_scene, depsgraph, 48, 32)
+    bridge = __import__("bl_ext.dev.multigenre_clouds.addon.blender.sky_bridge", fromlist=["sky_bridge"])
+    sky = sky_mod.from_dict(bridge.settings_table(s, empty_scene))
+    expected = [levels.record(level) for level in levels.plan(sky)]
+    assert len(scene.levels) == len(scene.volumes) == 3
+    for place, want in zip(scene.levels, expected):
+        np.testing.assert_allclose(place, want)
+    empty_scene.render.image_settings.file_format = "OPEN_EXR"
+    empty_scene.render.filepath = str(tmp_path / "engine.exr")
+    blender.ops.render.render(write_still=True)
+    from addon.core import bundled
+    img = bundled.openimageio().ImageInput.open(str(tmp_path / "engine.exr"))
+    pixels = np.asarray(img.read_image(0, 0, 0, 3, "float")).reshape(32, 48, 3)
+    img.close()
+    core = from_sky.scene(sky)
+    core.camera, core.sun = scene.camera, scene.sun
+    out = renderer.render(core, mod.settings(empty_scene), 48, 32)
+    assert out.rgb.mean() > 0
+    np.testing.assert_allclose(pixels, out.rgb[::-1], rtol=1e-4, atol=1e-6 * out.rgb.max())
+    path = tmp_path / "levels.toml"
+    assert blender.ops.multigenre.save_sky(filepath=str(path)) == {"FINISHED"}
+    assert sky_mod.load(path).domain.horizon_km == 3.0
+    s.horizon_km = 0.0
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    assert not obj.children and not [o for o in blender.data.objects if "LOD" in o.name]
 
 
 def test_engine_export_honours_the_unit_scale(blender, empty_scene, tmp_path):

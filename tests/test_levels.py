@@ -139,3 +139,88 @@ def test_a_bake_with_levels_writes_a_file_per_level(tmp_path):
     assert lo[0] < -7000.0 and hi[0] > 7000.0
     _, meta = vdb.read_dense(tmp_path / "s.lod1.vdb", shape=(1, 1, 1))
     assert meta["voxel_size_m"] == 200.0
+    # Each file says which level it is, so a reader of the files (the Blender engine) renders them as levels:
+    files = [V.from_vdb(tmp_path / name) for name in ("s.lod2.vdb", "s.vdb", "s.lod1.vdb")]
+    sky = sky_mod.load(tmp_path / "sheet.toml")
+    expected = [levels.record(level) for level in levels.plan(sky)]
+    assert len(V.levels_of(files)) == 3
+    for place, want in zip(V.levels_of(files), expected):
+        np.testing.assert_allclose(place, want)
+    # ... and rendered from the files they give the image of the bake itself.
+    settings = R.RenderSettings(quality="draft", preset_overrides={"light_photons_m": 0.1})
+    camera = R.Camera.look_at((0.0, -9000.0, 1500.0), (0.0, 0.0, 3000.0), focal_mm=20.0)
+    baked = from_sky.scene(sky)
+    read = R.RenderScene(camera, baked.sun, files, levels=V.levels_of(files))
+    baked.camera = camera
+    a, b = R.render(baked, settings, 32, 24), R.render(read, settings, 32, 24)
+    assert a.rgb.mean() > 0
+    np.testing.assert_allclose(b.rgb, a.rgb, rtol=1e-4, atol=1e-6 * a.rgb.max())
+
+
+def test_a_frames_level_files_keep_the_frame_number_last():
+    """Blender plays a sequence by the last number in a file's name: sky.lod1_0007.vdb, not sky_0007.lod1.vdb."""
+    assert levels.level_path("out/sky.vdb", 2).as_posix() == "out/sky.lod2.vdb"
+    assert levels.level_path("out/sky_0007.vdb", 1).as_posix() == "out/sky.lod1_0007.vdb"
+    assert levels.level_path("out/sky.0012.vdb", 3).as_posix() == "out/sky.lod3.0012.vdb"
+    assert levels.level_path("out/sky_0007.vdb", 0).as_posix() == "out/sky_0007.vdb"
+
+
+def test_a_level_files_place_follows_the_objects_transform():
+    level = levels.plan(sky_mod.from_dict(SHEET))[2]
+    meta = levels.metadata(level)
+    np.testing.assert_allclose(levels.from_metadata(meta), levels.record(level))
+    moved = np.diag([2.0, 2.0, 2.0, 1.0])
+    moved[:3, 3] = (1000.0, -500.0, 0.0)
+    r = levels.from_metadata(meta, moved)
+    assert r[levels.X0] == pytest.approx(-40000.0 + 1000.0) and r[levels.Y1] == pytest.approx(40000.0 - 500.0)
+    assert r[levels.INNER_X1] == pytest.approx(20000.0 + 1000.0) and r[levels.VOXEL] == pytest.approx(800.0)
+    assert levels.from_metadata({}) is None and levels.from_metadata({"lod_place_m": "1,2"}) is None
+
+
+def test_the_shadow_cascades_follow_exact_sun_rays_at_every_level():
+    """One shadow cascade per level, each at its level's voxel: at cloud points of every level the shadow
+    volume's transmittance agrees with an exact sun ray as well as one volume over level 0 alone does (measured
+    there: mean error 0.076, 90th percentile 0.19; with the cascades 0.067 / 0.16 at level 0, 0.032-0.051 /
+    0.08-0.13 beyond), and level 0's cascade keeps its resolution.  Without cascades one volume over all levels
+    came out too coarse, and the render fell back to exact sun rays (the 400 km mixed sky rendered 5 times
+    slower)."""
+    sky = sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "voxel_size": 200.0, "horizon_km": 40.0},
+                             "sun": {"elevation_deg": 30.0, "azimuth_deg": 200.0},
+                             "genres": {"altocumulus": {"coverage": 0.8}}})
+    scene = from_sky.scene(sky)
+    settings = R.RenderSettings(quality="default")
+    preset = settings.preset()
+    packed = V.pack(scene.volumes)
+    sun = scene.sun.direction()
+    shadow = R.shadow_volume(packed, None, sun, preset, scene.levels)
+    assert shadow.transmittance.shape[0] == len(scene.levels) == 4
+    assert shadow.cell[0] <= R.MAX_SHADOW_COARSENING * preset["shadow_voxels"] * 200.0
+    rng = np.random.default_rng(3)
+    for number, volume in enumerate(scene.volumes):
+        lo, hi = volume.world_bounds()
+        errors = []
+        while len(errors) < 200:
+            p = rng.uniform(lo, hi)
+            if V.sample(packed.clouds, *p)[0] <= 0.0:
+                continue
+            exact = np.exp(-it.cloud_optical_depth(tuple(p), tuple(sun), packed.clouds, None, 0.25, 8 * 200.0))
+            errors.append(it.shadow_lookup(shadow, *p) - exact)
+        errors = np.abs(errors)
+        assert errors.mean() < 0.08 and np.percentile(errors, 90) < 0.2, (number, errors.mean())
+
+
+def test_a_frame_range_bake_reuses_the_levels_parts_and_gives_them_winds():
+    """A frame-range bake passes one BakeCache to every frame: each level keeps its own parts there, so a frame
+    whose genres did not change re-evaluates no level; with winds asked for, every level carries them."""
+    sky = sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "voxel_size": 250.0, "horizon_km": 12.0},
+                             "wind": {"velocity": [4.0, 1.0], "upper_velocity": [4.0, 1.0]}})
+    cache = bake.BakeCache()
+    first = bake.bake(sky, cache=cache, velocity=True)
+    again = bake.bake(sky, cache=cache, velocity=True)
+    assert len(first.levels) == 2
+    for (_, a), (_, b) in zip(first.levels, again.levels):
+        assert a.stats["parts_evaluated"] and not b.stats["parts_evaluated"] and b.stats["parts_reused"]
+        np.testing.assert_array_equal(a.sigma, b.sigma)
+        assert a.velocity is not None and a.velocity.shape == a.sigma.shape + (3,)
+        moving = a.sigma > 0
+        np.testing.assert_allclose(a.velocity[moving][:, :2].mean(axis=0), (4.0, 1.0), rtol=1e-5)

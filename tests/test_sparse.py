@@ -124,14 +124,16 @@ def test_a_vdb_file_is_read_as_the_blocks_of_its_dense_copy(tmp_path):
 
 
 def test_a_bake_and_its_vdb_render_as_their_dense_grids(tmp_path, small_sky):
-    """The sparse volume of a bake, and of its file, against the dense grids of each (a file's volume spans its
-    active box, not the bake's domain, so the two pairs are compared apart)."""
+    """The sparse volume of a bake, and of its file, against the dense grids of each; the file reads back in the
+    bake's domain box (its metadata says it), so it renders as the bake itself.  Another tool's file spans its
+    active box."""
     result = bake.bake(small_sky)
     baked = V.from_bake(result)
     assert len(baked.origins) == len(result.origins)          # the bake's own bricks, not a copy of its box
     read = V.from_vdb(vdb.write(result, tmp_path / "sky.vdb"))
+    assert read.shape == baked.shape and np.allclose(read.index_to_world, baked.index_to_world)
     pairs = [(baked, V.CloudVolume.from_dense(*result.dense(), baked.index_to_world)),
-             (read, V.CloudVolume.from_dense(*read.dense(), read.index_to_world))]
+             (read, V.CloudVolume.from_dense(*read.dense(), read.index_to_world)), (read, baked)]
     camera = R.Camera(position=(0.0, -4000.0, 900.0), target=(0.0, 0.0, 1200.0), focal_mm=30.0)
     for scattering in ("paper", "multiple"):
         settings = R.RenderSettings(quality="draft", scattering=scattering)

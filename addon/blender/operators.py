@@ -180,12 +180,13 @@ class _Bake:
 
     def _finish(self, context, skies, pattern, records, results):
         paths = [r["path"] for r in records]
+        levels = len(results[0].levels) if results else 0
         try:
             if self.frames == "CURRENT":
-                volume.update(context.scene, context.scene.multigenre_sky, paths[0])
+                volume.update(context.scene, context.scene.multigenre_sky, paths[0], levels=levels)
             else:
                 volume.update(context.scene, context.scene.multigenre_sky, paths[0],
-                              sequence=(skies[0][0], len(skies)))
+                              sequence=(skies[0][0], len(skies)), levels=levels)
         except RuntimeError as exc:
             report_error(self, str(exc))
             return {"CANCELLED"}

@@ -50,7 +50,7 @@ class MULTIGENRE_PT_sky_domain(_SkySubPanel, bpy.types.Panel):
 
     def draw_settings(self, s, layout):
         col = layout.column(align=True)
-        for name in ("x_range", "y_range", "z_range", "voxel_size", "seed"):
+        for name in ("x_range", "y_range", "z_range", "voxel_size", "horizon_km", "seed"):
             col.prop(s, name)
         col = layout.column(align=True)
         col.prop(s, "terrain_object")

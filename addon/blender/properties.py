@@ -152,6 +152,10 @@ class MULTIGENRE_PG_sky(bpy.types.PropertyGroup):
             description="Bottom and top of the baked domain, in metres above sea level"),
         "voxel_size": FloatProperty(name="Voxel Size (m)", min=0.5, max=10000.0, default=50.0,
             description="Edge of one voxel of the bake: halving it makes the bake about 8 times larger"),
+        "horizon_km": FloatProperty(name="Horizon (km)", min=0.0, max=5000.0, default=0.0,
+            description="Continue the sky beyond the domain in levels of twice-coarser voxels until its nearest "
+                        "edge is this far from the domain's centre (one Volume object per level); 0: the domain "
+                        "only"),
         "sun_elevation": FloatProperty(name="Sun Elevation", subtype="ANGLE", unit="ROTATION",
             min=-math.pi / 2, max=math.pi / 2, default=math.radians(35.0),
             description="Sun height above the horizon; used when the scene has no Sun light and no Time and Place"),

@@ -23,7 +23,7 @@ def image_coverage(image):
 def domain(settings):
     """The settings' domain as a core Domain."""
     return sky_mod.Domain(x=tuple(settings.x_range), y=tuple(settings.y_range), z=tuple(settings.z_range),
-                          voxel_size=settings.voxel_size)
+                          voxel_size=settings.voxel_size, horizon_km=settings.horizon_km)
 
 
 def terrain_heights(obj, domain, metres_per_unit, depsgraph, resolution=256):
@@ -60,7 +60,7 @@ def settings_table(settings, scene):
         "animation": {"frame_start": scene.frame_start, "frame_end": max(scene.frame_start, scene.frame_end),
                       "start_hour": settings.start_hour, "hours_per_frame": settings.hours_per_frame},
         "domain": {"x": list(settings.x_range), "y": list(settings.y_range), "z": list(settings.z_range),
-                   "voxel_size": settings.voxel_size},
+                   "voxel_size": settings.voxel_size, "horizon_km": settings.horizon_km},
         "sun": _sun_table(settings),
         "wind": {"velocity": list(settings.wind), "upper_velocity": list(settings.upper_wind)},
         "bake": {"memory_budget_gb": settings.memory_budget_gb},
@@ -189,6 +189,7 @@ def from_sky(sky, settings, load_image):
     settings.seed = sky.seed
     settings.x_range, settings.y_range, settings.z_range = d.x, d.y, d.z
     settings.voxel_size = d.voxel_size
+    settings.horizon_km = d.horizon_km
     settings.sun_elevation = math.radians(sky.sun.elevation_deg)
     settings.sun_azimuth = math.radians(sky.sun.azimuth_deg)
     place = sky.sun.place

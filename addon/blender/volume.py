@@ -4,8 +4,10 @@ import os
 import bpy
 
 from ...node_groups import cloud_material
+from ..core import levels as sky_levels
 
 OBJECT_NAME = "Multigenre Sky"
+LEVEL_KEY = "multigenre_level"      # a level-of-detail child's level number (an ID property)
 
 
 def blend_path(path):
@@ -49,9 +51,11 @@ def sequence_pattern(path):
     return f"{stem}_####{ext or '.vdb'}"
 
 
-def update(scene, settings, vdb_path, sequence=None):
+def update(scene, settings, vdb_path, sequence=None, levels=0):
     """Create or update the sky's Volume object to show ``vdb_path``; ``sequence`` = (first frame, count)
-    plays the numbered files from that frame (the file numbered N shows at frame N)."""
+    plays the numbered files from that frame (the file numbered N shows at frame N).  A bake with ``levels``
+    levels of detail beyond level 0 shows each in a Volume object of its own, a child of the sky's (so they move
+    with it); children left from a bake with more levels are removed."""
     obj = settings.volume_object
     if obj is None or obj.type != "VOLUME" or obj.name not in bpy.data.objects:
         volume = bpy.data.volumes.new(OBJECT_NAME)
@@ -59,6 +63,28 @@ def update(scene, settings, vdb_path, sequence=None):
         scene.collection.objects.link(obj)
         cloud_material.drive_object_scale(obj, scene)
         settings.volume_object = obj
+    _show(scene, obj, vdb_path, sequence)
+    children = {child.get(LEVEL_KEY): child for child in obj.children if child.get(LEVEL_KEY)}
+    for number in range(1, levels + 1):
+        child = children.pop(number, None)
+        if child is None or child.type != "VOLUME":
+            name = f"{OBJECT_NAME} LOD{number}"
+            child = bpy.data.objects.new(name, bpy.data.volumes.new(name))
+            for collection in obj.users_collection:
+                collection.objects.link(child)
+            child.parent = obj
+            child[LEVEL_KEY] = number
+        _show(scene, child, str(sky_levels.level_path(vdb_path, number)), sequence)
+    for child in children.values():
+        data = child.data
+        bpy.data.objects.remove(child)
+        if data is not None and data.users == 0:
+            bpy.data.volumes.remove(data)
+    return obj
+
+
+def _show(scene, obj, vdb_path, sequence):
+    """Point a Volume object at a file or a sequence, load it, give it the cloud material."""
     volume = obj.data
     volume.filepath = blend_path(vdb_path)
     volume.is_sequence = sequence is not None
@@ -81,4 +107,3 @@ def update(scene, settings, vdb_path, sequence=None):
     if material.name not in volume.materials:
         volume.materials.clear()
         volume.materials.append(material)
-    return obj

@@ -121,6 +121,7 @@ class BakeResult:
     # With [domain] horizon_km: this is level 0, and these the coarser levels out to the horizon, each a
     # (levels.Level, BakeResult) pair (levels.py).
     levels: list = field(default_factory=list)
+    level: object = None        # with levels: level 0's levels.Level (its place, written to its file)
 
     def dense(self) -> tuple[np.ndarray, np.ndarray]:
         """sigma and mu as dense (nx, ny, nz) arrays (small domains only: tests, previews)."""
@@ -393,9 +394,20 @@ class BakeCache:
 
     def __init__(self) -> None:
         self.parts = {}
+        self.children = {}
+
+    def child(self, name: str) -> BakeCache:
+        """The cache of another domain of the same sky (a level of detail's, ``levels.py``), kept beside this one."""
+        if name not in self.children:
+            self.children[name] = self._new()
+        return self.children[name]
+
+    def _new(self) -> BakeCache:
+        return BakeCache()
 
     def nbytes(self) -> int:
-        return sum(p.sigma.nbytes + p.smu.nbytes for p in self.parts.values())
+        return (sum(p.sigma.nbytes + p.smu.nbytes for p in self.parts.values())
+                + sum(c.nbytes() for c in self.children.values()))
 
     def get(self, key: str) -> _Part | None:
         return self.parts.get(key)
@@ -412,6 +424,9 @@ class PartFolder(BakeCache):
     def __init__(self, folder: Path | str) -> None:
         super().__init__()
         self.folder = Path(folder)
+
+    def _new(self) -> BakeCache:
+        return PartFolder(self.folder)
 
     def get(self, key: str) -> _Part | None:
         part = super().get(key)
@@ -540,8 +555,8 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
     ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off.
     ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change.  ``velocity``
     also returns the winds carrying the clouds (BakeResult.velocity).  With ``[domain] horizon_km`` the result is
-    level 0 and holds the coarser levels (BakeResult.levels; levels.py), which neither the cache nor the winds
-    reach."""
+    level 0 and holds the coarser levels (BakeResult.levels; levels.py); the cache keeps each level's parts
+    beside level 0's."""
     if not sky.domain.horizon_km:
         return _bake_domain(sky, progress, should_cancel, dense, chunk_bricks, cache, velocity)
     t0 = time.perf_counter()
@@ -550,10 +565,10 @@ def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | N
 
     def bake_one(s: Sky) -> BakeResult:
         own = s.domain == first
-        return _bake_domain(s, progress if own else None, should_cancel, dense, chunk_bricks,
-                            cache if own else None, velocity and own)
+        part_cache = cache if own or cache is None else cache.child(repr(s.domain))
+        return _bake_domain(s, progress if own else None, should_cancel, dense, chunk_bricks, part_cache, velocity)
     (_, core), *outer = levels.bake(planned, bake_one)
-    core.levels = outer
+    core.levels, core.level = outer, planned[0]
     core.stats = {**core.stats, "seconds": time.perf_counter() - t0, "levels": len(outer),
                   "voxels_active_levels": [int(np.count_nonzero(r.sigma)) for _, r in outer]}
     return core

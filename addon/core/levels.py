@@ -18,6 +18,7 @@ voxel centres.  benchmarks/levels.py and tests/test_levels.py measure what this 
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
@@ -119,6 +120,36 @@ def photons(number: int) -> float:
     return PHOTONS ** max(0, number - 1)
 
 
+def metadata(level: Level) -> dict[str, int | str]:
+    """What a level's VDB file says of its place, so a reader of the files (the Blender engine) renders them as
+    levels: its number and its record (metres, in the file's world frame)."""
+    return {"lod_level": int(level.number), "lod_place_m": ",".join(repr(float(v)) for v in record(level))}
+
+
+def from_metadata(meta: dict, world_from_file: np.ndarray | None = None) -> np.ndarray | None:
+    """The level record a VDB file's metadata gives (``metadata``), moved by ``world_from_file`` (4 x 4, as
+    the file's grids: translation and scale of the ground plane; a rotation takes the rectangles' bounds); None
+    for a file that is no level."""
+    text = meta.get("lod_place_m")
+    if not isinstance(text, str):
+        return None
+    try:
+        r = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        return None
+    if r.shape != (RECORD_SIZE,) or not np.all(np.isfinite(r)):
+        return None
+    if world_from_file is not None:
+        m = np.asarray(world_from_file, float)
+        scale = float(np.linalg.norm(m[:3, 0]))
+        for x0, x1, y0, y1 in ((X0, X1, Y0, Y1), (INNER_X0, INNER_X1, INNER_Y0, INNER_Y1)):
+            corners = np.array([[r[x], r[y], 0.0, 1.0] for x in (x0, x1) for y in (y0, y1)]) @ m.T
+            r[[x0, x1, y0, y1]] = (corners[:, 0].min(), corners[:, 0].max(), corners[:, 1].min(),
+                                   corners[:, 1].max())
+        r[[VOXEL, INNER_VOXEL]] *= scale
+    return r
+
+
 def reach(r: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The box of a level's light solve: its rectangle and REACH of its half-width around it, over the clouds'
     heights (``box_min``, ``box_max``).  Light enters a solve's box through its sides unshadowed by the clouds
@@ -207,10 +238,16 @@ def _filtered(level: Level, bake_one: Callable[[Sky], BakeResult]) -> BakeResult
     np.add.at(sigma, where, np.concatenate([p.sigma for p in parts]))
     np.add.at(sigma_mu, where, np.concatenate([p.sigma * p.mu for p in parts]))
     mu = np.divide(sigma_mu, sigma, out=np.zeros_like(sigma), where=sigma > 0)
+    velocity = None
+    if all(p.velocity is not None for p in parts):      # the winds, weighted by sigma as within a bake
+        velocity = np.zeros(sigma.shape + (3,), np.float64)
+        np.add.at(velocity, where, np.concatenate([p.sigma[..., None] * p.velocity for p in parts]))
+        np.divide(velocity, sigma[..., None], out=velocity, where=sigma[..., None] > 0)
+        velocity = velocity.astype(np.float32)
     first = parts[0]
     return dataclasses.replace(first, sky=level.sky, origins=keys.astype(first.origins.dtype),
                                sigma=(sigma / len(parts)).astype(np.float32), mu=mu.astype(np.float32),
-                               velocity=None, stats={**first.stats, "samples_per_voxel": len(parts)},
+                               velocity=velocity, stats={**first.stats, "samples_per_voxel": len(parts)},
                                warnings=sorted({w for p in parts for w in p.warnings}))
 
 
@@ -231,6 +268,14 @@ def _weighted(result: BakeResult, level: Level) -> BakeResult:
 
 
 def level_path(path: Path, number: int) -> Path:
-    """Where level ``number`` of a bake written to ``path`` goes: sky.vdb, sky.lod1.vdb, sky.lod2.vdb, ..."""
+    """Where level ``number`` of a bake written to ``path`` goes: sky.vdb, sky.lod1.vdb, sky.lod2.vdb, ...; a
+    frame's numbered file keeps its number last, where Blender's sequences read it: sky_0007.vdb,
+    sky.lod1_0007.vdb, ..."""
     path = Path(path)
-    return path if number == 0 else path.with_name(f"{path.stem}.lod{number}{path.suffix}")
+    if number == 0:
+        return path
+    numbered = re.fullmatch(r"(.+?)([_.-])(\d+)", path.stem)
+    if numbered:
+        head, separator, frame = numbered.groups()
+        return path.with_name(f"{head}.lod{number}{separator}{frame}{path.suffix}")
+    return path.with_name(f"{path.stem}.lod{number}{path.suffix}")

@@ -38,6 +38,7 @@ def metadata(result: BakeResult, export: Export = Export(), density_scale: float
         "genres": ",".join(result.genres),
         "params_hash": result.params_hash,
         "voxel_size_m": float(sky.domain.voxel_size),
+        "domain_voxels": ",".join(str(int(n)) for n in result.shape),
         "sky_name": sky.name,
     }
 
@@ -99,11 +100,12 @@ def write(result: BakeResult, path: Path, _write: Callable | None = None, export
     sigma_max = max((float(r.sigma.max()) for r in results if r.sigma.size), default=0.0)
     scale = export.density_scale(sigma_max)
     for level, outer in result.levels:
-        _write_one(outer, check_output(levels.level_path(path, level.number)), _write, export, scale)
-    return _write_one(result, path, _write, export, scale)
+        _write_one(outer, check_output(levels.level_path(path, level.number)), _write, export, scale, level)
+    return _write_one(result, path, _write, export, scale, result.level if result.levels else None)
 
 
-def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float) -> Path:
+def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float,
+               level: levels.Level | None = None) -> Path:
     vdb = bundled.openvdb()
     grids = [_grid(vdb, "density", result.origins, result.sigma * np.float32(scale), result.sky, export.units),
              _grid(vdb, "mu", result.origins, result.mu, result.sky, export.units)]
@@ -115,7 +117,10 @@ def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: 
     expected = {g.name: g.activeVoxelCount() for g in grids}
 
     def write_to(tmp: Path) -> None:
-        (_write or vdb.write)(str(tmp), grids=grids, metadata=metadata(result, export, scale))
+        meta = metadata(result, export, scale)
+        if level:
+            meta.update(levels.metadata(level))
+        (_write or vdb.write)(str(tmp), grids=grids, metadata=meta)
 
     def check(tmp: Path) -> None:
         try:

@@ -120,5 +120,7 @@ def terrain(scene, depsgraph):
 
 
 def render_scene(scene, depsgraph, width, height):
+    clouds = volumes(scene, depsgraph)
     return R.RenderScene(camera(scene, scene.camera.evaluated_get(depsgraph) if scene.camera else None, width,
-                                height), sun(scene, depsgraph), volumes(scene, depsgraph), terrain(scene, depsgraph))
+                                height), sun(scene, depsgraph), clouds, terrain(scene, depsgraph),
+                         levels=vol.levels_of(clouds))

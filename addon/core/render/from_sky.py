@@ -52,7 +52,9 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
     for ref in sky.volumes:
         volumes.append(vol.from_vdb(ref.path, density_scale=ref.density_scale,
                                    budget_gb=sky.memory_budget_gb))
-    return R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model, levels=places)
+    # VDB files of a bake with levels say so in their metadata
+    return R.RenderScene(camera(sky), sky.current_sun, volumes, terrain(sky), model,
+                         levels=places or vol.levels_of(volumes))
 
 
 def terrain(sky: Sky) -> None:

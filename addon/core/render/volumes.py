@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import njit
 
-from .. import bundled, memory
+from .. import bundled, levels, memory
 from ..grid import BRICK
 from ..sky import UNITS
 from ..vdb import GENERATOR
@@ -57,6 +57,7 @@ class CloudVolume:
     index_to_world: np.ndarray  # (4, 4) affine: world = M @ (i, j, k, 1), metres
     name: str = "volume"
     warnings: list[str] = field(default_factory=list)   # what was read under a stated rule (e.g. clipped)
+    level: np.ndarray | None = None     # a level of detail's place (levels.record) when the file is one
 
     @classmethod
     def from_dense(cls, sigma: np.ndarray, mu: np.ndarray, index_to_world: np.ndarray,
@@ -111,7 +112,15 @@ def _blocks_of(dense: np.ndarray, origins: np.ndarray | None = None) -> tuple[np
     return origins.astype(np.int64), np.ascontiguousarray(blocks[cells[:, 0], cells[:, 1], cells[:, 2]])
 
 
+def levels_of(volumes: list[CloudVolume]) -> list[np.ndarray]:
+    """The places of the levels of detail among ``volumes`` (files that say they are levels), level 0 first
+    (finest voxel first); empty when none is."""
+    places = [v.level for v in volumes if v.level is not None]
+    return sorted(places, key=lambda r: (r[levels.VOXEL], r[levels.X1] - r[levels.X0]))
+
+
 def from_bake(result: BakeResult, budget_gb: float = 8.0) -> CloudVolume:
+    """The bake's bricks in its domain's box (a VDB file of the bake reads back in the same box, ``from_vdb``)."""
     check_memory(len(result.origins), budget_gb, f"the sky {result.sky.name!r}")
     d = result.sky.domain
     m = np.eye(4)
@@ -210,6 +219,15 @@ def _read_blocks(density: object, mu_grid: object | None, lo: tuple[int, ...], h
     return np.concatenate(origins), np.concatenate(sigmas), np.concatenate(mus), warnings
 
 
+def _domain_voxels(meta: dict) -> tuple[int, int, int] | None:
+    """The bake's domain in voxels from a file's ``domain_voxels`` (vdb.metadata); None without it."""
+    try:
+        shape = tuple(int(v) for v in str(meta["domain_voxels"]).split(","))
+    except (KeyError, ValueError):
+        return None
+    return shape if len(shape) == 3 and min(shape) > 0 else None
+
+
 def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, density_scale: float = 1.0,
              budget_gb: float = 8.0) -> CloudVolume:
     """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres.
@@ -232,8 +250,14 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     mu_grid = by_name.get("mu")
     if mu_grid is not None:
         _scalar_float_grid(mu_grid, path, "mu")
+    ours = meta.get("generator") == GENERATOR
+    domain = _domain_voxels(meta) if ours else None
     if density.activeVoxelCount() == 0:
         lo, hi = (0, 0, 0), (0, 0, 0)
+    elif domain is not None:
+        # A bake's file reads back in its domain's box, as the bake renders (the light solve and the shadow
+        # volume span the volumes' boxes, and the sparse tables' bricks start at a box's corner).
+        lo, hi = (0, 0, 0), tuple(n - 1 for n in domain)
     else:
         lo, hi = (tuple(int(v) for v in corner) for corner in density.evalActiveVoxelBoundingBox())
     origins, sigma, mu, warnings = _read_blocks(density, mu_grid, lo, hi, path, budget_gb)
@@ -246,7 +270,7 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
         m[:3, axis] = np.array(t.indexToWorld(tuple(e))) - o
     m[:3, 3] = o
     # A file the add-on wrote for other tools (sky.Export) says how: back to metres and sigma in 1/m.
-    if meta.get("generator") == GENERATOR:
+    if ours:
         m[:3, :] /= UNITS.get(str(meta.get("units", "m")), 1.0)
         density_scale /= float(meta.get("density_scale", 1.0)) or 1.0
     if world_from_file is not None:
@@ -254,7 +278,8 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     shape = tuple(int(b - a) + 1 for a, b in zip(lo, hi))
     if density_scale != 1.0:
         sigma = sigma * np.float32(density_scale)
-    return CloudVolume(shape, origins, sigma, mu, m, str(path), warnings)
+    place = levels.from_metadata(meta, world_from_file) if ours else None
+    return CloudVolume(shape, origins, sigma, mu, m, str(path), warnings, place)
 
 
 @dataclass
