@@ -48,6 +48,7 @@ def test_there_is_a_preset_for_every_genre_and_species():
 @pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.stem)
 def test_every_preset_bakes_clouds_in_its_band(preset):
     s = sky.load(preset)
+    s.domain.horizon_km = 0.0           # level 0 (test_levels renders every preset with its levels)
     sigma, mu = bake.bake(s).dense()
     assert (sigma > 0).sum() > 50
     g = s.genres[0]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from addon.core import bake, levels, noise, vdb
+from addon.core import bake, genres, levels, noise, vdb
 from addon.core import sky as sky_mod
 from addon.core.render import from_sky
 from addon.core.render import integrator as it
@@ -224,3 +224,45 @@ def test_a_frame_range_bake_reuses_the_levels_parts_and_gives_them_winds():
         assert a.velocity is not None and a.velocity.shape == a.sigma.shape + (3,)
         moving = a.sigma > 0
         np.testing.assert_allclose(a.velocity[moving][:, :2].mean(axis=0), (4.0, 1.0), rtol=1e-5)
+
+
+PRESETS = sorted((REPO / "examples" / "genres").glob("*.toml"))
+
+
+@pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.stem)
+def test_every_genre_preset_reaches_the_horizon_without_an_edge(preset):
+    """Each genre preset (at twice its voxel, for time) from the ground at its centre, looking north at the
+    horizon: with its shipped horizon_km the clouds go on below the rows where the domain's north edge projects,
+    and those rows step (transmittance, row to row) no more than a fifth of the edge's step without levels, or
+    than rows elsewhere.  Measured (transmittance steps there, without levels -> with): altostratus 0.61 -> 0.015,
+    cirrostratus 0.29 -> 0.027, cumulus mediocris 0.51 -> 0.069, congestus 0.38 -> 0.072, stratocumulus 0.80 ->
+    0.17, nimbostratus 0.038 -> 0.003, stratus 0.045 -> 0.001; the broken genres (altocumulus, cirrocumulus,
+    cirrus, humilis) step by their own texture either way, but without levels their cover stops there (opacity 0
+    below the edge) and with levels goes on (0.20-0.71, against 0.09-0.30 above it).  The cumulonimbus preset
+    (isolated cells) has no levels and no edge."""
+    sky = sky_mod.load(preset)
+    g = sky.genres[0]
+    low, high = (g.params["base_m"], g.params["top_m"]) if g.kind == "cumulonimbus" else genres.band(g.params)
+    sky.domain = dataclasses.replace(sky.domain, voxel_size=2.0 * sky.domain.voxel_size)
+    half = 0.5 * (sky.domain.y[1] - sky.domain.y[0])
+    edge = np.degrees(np.arctan([low / half, high / ((1.0 - levels.BLEND) * half)]))   # rows of the north edge
+    views = {}
+    for horizon in (0.0, sky.domain.horizon_km):
+        transmittance, elevation = _ground_view(dataclasses.replace(
+            sky, domain=dataclasses.replace(sky.domain, horizon_km=horizon)), width=48)
+        middle = 0.5 * (elevation[1:] + elevation[:-1])
+        step = np.abs(np.diff(transmittance))
+        band, rows = (middle > edge[0]) & (middle < edge[1]), middle > 4.0
+        opacity = 1.0 - transmittance
+        below = opacity[(elevation > 4.0) & (elevation < edge[0] - 1.0)]
+        above = opacity[(elevation > edge[1] + 1.0) & (elevation < 60.0)]
+        views[horizon] = (step[band & rows].max(initial=0.0), step[~band & rows].max(), below, above)
+    if g.kind == "cumulonimbus":
+        assert sky.domain.horizon_km == 0.0
+        return
+    assert sky.domain.horizon_km > 0.0
+    edge_step = views[0.0][0]
+    band_step, elsewhere, below, above = views[sky.domain.horizon_km]
+    assert band_step <= max(0.2 * edge_step, elsewhere), (band_step, edge_step, elsewhere)
+    if below.size and above.size:
+        assert below.mean() >= 0.5 * above.mean(), (below.mean(), above.mean())

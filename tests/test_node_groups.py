@@ -31,6 +31,7 @@ def cropped(preset, columns=24, coverage=None):
         d.x, d.y = (cx - columns * h / 2, cx + columns * h / 2), (cy - columns * h / 2, cy + columns * h / 2)
         lo, hi = genres.band(g.params)
         d.z = (max(d.z[0], h * np.floor(lo / h) - 2 * h), min(d.z[1], h * np.ceil(hi / h) + 2 * h))
+    d.horizon_km = 0.0                  # the node groups make the domain itself (level 0)
     if coverage is not None:
         g.coverage = coverage
     elif g.coverage.source != "constant":
