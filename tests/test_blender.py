@@ -10,6 +10,7 @@ def _setup(scene, tmp_path):
     s = scene.multigenre_sky
     s.x_range, s.y_range, s.z_range, s.voxel_size = (-800, 800), (-800, 800), (0, 2000), 50.0
     s.genres.clear()
+    s.horizon_km = 0.0
     s.output_path = str(tmp_path / "sky.vdb")
     return s
 

@@ -11,6 +11,7 @@ def _setup(scene, tmp_path, genre="stratus"):
     s = scene.multigenre_sky
     s.x_range, s.y_range, s.z_range, s.voxel_size = (-800, 800), (-800, 800), (0, 2000), 50.0
     s.genres.clear()
+    s.horizon_km = 0.0
     s.output_path = str(tmp_path / "sky.vdb")
     s.hours_per_frame = 0.05
     scene.frame_start, scene.frame_end, scene.frame_current = 1, 3, 1
@@ -164,6 +165,23 @@ def test_frame_range_bake_writes_a_sequence_the_volume_plays(blender, empty_scen
         depsgraph = blender.context.evaluated_depsgraph_get()
         path = s.volume_object.evaluated_get(depsgraph).data.grids.frame_filepath
         assert path.endswith(f"sky_{frame:04d}.vdb")
+
+
+def test_a_frame_range_bake_with_levels_plays_each_level_as_a_sequence(blender, empty_scene, tmp_path):
+    s = _setup(empty_scene, tmp_path)
+    s.horizon_km = 3.0                                      # levels 1 and 2 around the 1.6 km domain
+    assert _range_bake(blender, empty_scene, s) == {"FINISHED"}
+    assert sorted(p.name for p in tmp_path.glob("sky.lod*.vdb")) == [
+        f"sky.lod{n}_{f:04d}.vdb" for n in (1, 2) for f in (1, 2, 3)]
+    children = sorted(s.volume_object.children, key=lambda o: o.name)
+    assert [c.name for c in children] == ["Multigenre Sky LOD1", "Multigenre Sky LOD2"]
+    for frame in (1, 3):
+        empty_scene.frame_set(frame)
+        depsgraph = blender.context.evaluated_depsgraph_get()
+        for number, child in enumerate(children, 1):
+            assert child.data.is_sequence and child.data.frame_duration == 3
+            grids = child.evaluated_get(depsgraph).data.grids
+            assert grids.frame_filepath.endswith(f"sky.lod{number}_{frame:04d}.vdb") and grids.load()
 
 
 def test_animation_renders_frame_by_frame_with_both_engines(blender, empty_scene, tmp_path):
