@@ -78,10 +78,10 @@ def _bake(args):
         print(f"wrote {path}: {s['voxels_active']} active voxels in {s['bricks_nonempty']} leaves "
               f"({s['bricks_evaluated']}/{s['bricks_total']} bricks evaluated{reused}) in {s['seconds']:.2f} s",
               file=sys.stderr)
-        for level, outer in result.levels:
+        for (level, outer), active in zip(result.levels, s.get("voxels_active_levels", [])):
             print(f"wrote {levels.level_path(path, level.number)}: level {level.number}, "
                   f"{outer.sky.domain.voxel_size:g} m voxels over {outer.sky.domain.x[1] - outer.sky.domain.x[0]:g} "
-                  f"m, {int((outer.sigma > 0).sum())} active voxels", file=sys.stderr)
+                  f"m, {active} active voxels", file=sys.stderr)
     sequence.bake_frames(sky, frames, args.output, progress=progress, on_frame=report)
     return 0
 

@@ -96,12 +96,13 @@ def write(result: BakeResult, path: Path, _write: Callable | None = None, export
     path = check_output(path)
     if export.units not in UNITS:
         raise ValueError(f"export units must be one of {', '.join(UNITS)}, got {export.units!r}")
-    results = [result] + [r for _, r in result.levels]
-    sigma_max = max((float(r.sigma.max()) for r in results if r.sigma.size), default=0.0)
+    outputs = [(outer, check_output(levels.level_path(path, level.number)), level) for level, outer in result.levels]
+    sigma_max = max((float(r.sigma.max()) for r in [result] + [o for o, _, _ in outputs] if r.sigma.size),
+                    default=0.0)
     scale = export.density_scale(sigma_max)
-    for level, outer in result.levels:
-        _write_one(outer, check_output(levels.level_path(path, level.number)), _write, export, scale, level)
-    return _write_one(result, path, _write, export, scale, result.level if result.levels else None)
+    for outer, level_file, level in outputs:
+        _write_one(outer, level_file, _write, export, scale, level)
+    return _write_one(result, path, _write, export, scale, result.level)
 
 
 def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float,
@@ -118,7 +119,7 @@ def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: 
 
     def write_to(tmp: Path) -> None:
         meta = metadata(result, export, scale)
-        if level:
+        if level is not None:
             meta.update(levels.metadata(level))
         (_write or vdb.write)(str(tmp), grids=grids, metadata=meta)
 

@@ -46,7 +46,7 @@ def scene(sky: Sky, progress: Callable | None = None, baked: None = None, proced
             if len(r.origins):
                 volumes.append(vol.from_bake(r, sky.memory_budget_gb))
         if result.levels:
-            places = [levels.record(level) for level in levels.plan(sky)]
+            places = [levels.record(level) for level in [result.level] + [level for level, _ in result.levels]]
         if procedural and len(result.origins):
             model = model_mod.of_plan(bake_mod.plan(sky))
     for ref in sky.volumes:
