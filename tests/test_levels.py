@@ -112,8 +112,9 @@ def test_a_level_boundary_shows_no_seam(scattering):
     for horizon in (0.0, 60.0):
         scene = from_sky.scene(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": horizon}}))
         scene.camera = R.Camera.look_at((5000.0, 0.0, 25000.0), (5000.0, 1.0, 0.0), focal_mm=50.0)
-        settings = R.RenderSettings(quality="default", scattering=scattering,
-                                    preset_overrides={"light_photons_m": 0.5})
+        # The default preset's photons: with a quarter of them the light solve's noise alone stepped 14-17 %
+        # between columns (its filter smooths one cell, so that lit faces stay sharp).
+        settings = R.RenderSettings(quality="default", scattering=scattering)
         columns = R.render(scene, settings, 96, 24).rgb[..., 1]
         columns = columns.mean(axis=0)
         x = 5000.0 + (np.arange(95) + 1.0 - 48.0) / 96.0 * 0.72 * 20000.0      # between neighbouring columns

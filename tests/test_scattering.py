@@ -53,6 +53,26 @@ def test_the_light_solve_is_finite_non_negative_and_grows_with_the_ground_albedo
     assert means[0] < means[1] < means[2]
 
 
+def test_the_filter_keeps_a_lit_face_and_smooths_the_phase_functions_noise():
+    rng = np.random.default_rng(3)
+    tally = np.zeros((12, 12, 12, 4), np.float32)
+    # A lit face: the fluence falls tenfold per cell into the cloud (x), the light is a constant multiple of it.
+    fluence = 10.0 ** -np.arange(8, dtype=np.float32)
+    tally[2:10, :, :, 3] = fluence[:, None, None]
+    tally[2:10, :, :, :3] = 0.3 * tally[2:10, :, :, 3:]
+    steady = LS.filtered(tally)
+    np.testing.assert_allclose(steady[2:10], tally[2:10, :, :, :3], rtol=1e-5)
+    assert (steady[:2] == 0.0).all() and (steady[10:] == 0.0).all()     # never tallied: nothing spreads there
+    # The same face with a noisy phase-weighted light (a forward peak hit now and then): the cells' spread
+    # around the true 0.3 shrinks, their mean stays.
+    noisy = tally.copy()
+    noisy[2:10, :, :, :3] *= rng.exponential(1.0, (8, 12, 12, 1)).astype(np.float32)
+    ratio = LS.filtered(noisy)[2:10, 1:-1, 1:-1, 0] / tally[2:10, 1:-1, 1:-1, 3]
+    raw = noisy[2:10, 1:-1, 1:-1, 0] / tally[2:10, 1:-1, 1:-1, 3]
+    assert ratio.std() < 0.5 * raw.std()
+    assert ratio.mean() == pytest.approx(raw.mean(), rel=0.1)
+
+
 def test_the_ground_under_a_thick_deck_is_lit_by_the_light_through_it():
     deck = small_slab(16.0)
     field = solve(deck, albedo=0.2)

@@ -203,7 +203,7 @@ def _cell_of(grid: LightGrid, x: float, y: float, z: float) -> tuple[int, int, i
 @njit(inline="always", cache=True)
 def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float, dy: float, dz: float,
            w0: float, w1: float, w2: float, length: float) -> None:
-    """Add a straight piece of path to J of its cell: w l P_cl(w_in . w_cam)."""
+    """Add a straight piece of path to J of its cell, w l P_cl(w_in . w_cam) (RGB), and to its fluence, w l (red)."""
     o, cell = grid.origin, grid.cell
     cx = o[0] + (i + 0.5) * cell - grid.camera[0]
     cy = o[1] + (j + 0.5) * cell - grid.camera[1]
@@ -216,6 +216,7 @@ def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float
         cv[0] += w0 * p
         cv[1] += w1 * p
         cv[2] += w2 * p
+        cv[3] += w0 * length
 
 
 COLLIDED, GROUND, LEFT = 1, 2, 3
@@ -403,7 +404,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
                      np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values)
-    tally = np.zeros((LANES, nx, ny, nz, 3), np.float32)
+    tally = np.zeros((LANES, nx, ny, nz, 4), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)
     flux = np.zeros((LANES, 2))
     # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least
@@ -415,7 +416,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sky_area = math.pi * float(areas.sum())
     sun_power, sky_power = float(np.mean(l_sun_cl)) * sun_area, float(np.mean(sky_radiance)) * sky_area
     if sun_power + sky_power <= 0.0:
-        return Field(tally[0], ground[0], lo, cell, {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
+        return Field(tally[0, ..., :3], ground[0], lo, cell, {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
     batches = max(2, int(math.ceil(float(preset["light_photons_m"]) * 1e6 / BATCH)))
     sky_share = 0.0 if sky_power == 0.0 else (1.0 if sun_power == 0.0 else
                                               min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
@@ -427,10 +428,19 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     entered = ((l_sun_cl[0] * sun_area if batches - sky_batches else 0.0)
                + (sky_radiance[0] * sky_area if sky_batches else 0.0))
     power = {"entered": float(entered), "left": float(flux[:, 0].sum()), "absorbed": float(flux[:, 1].sum())}
-    # Cells two or more from a cloud are flown through, never tallied: the filter averages tallied cells only.
-    weight = smooth((grid.empty <= 1).astype(np.float32), 3)[..., None]
-    values = smooth(tally.sum(axis=0), 3) / np.maximum(weight, 1e-6) * (weight > 0) / np.float32(cell ** 3)
+    values = filtered(tally.sum(axis=0)) / np.float32(cell ** 3)
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), lo, cell, power)
+
+
+def filtered(tally: np.ndarray) -> np.ndarray:
+    """J per cell from the summed tally (RGB light towards the camera, then fluence): each cell's own fluence
+    times the smoothed ratio of the two.  The light's noise is the phase function's forward peak towards the camera;
+    the fluence has none of it, and it holds the field's steep rise at a lit face.  Smoothing the light itself
+    (two passes) blurred that rise into the cells behind it: clouds came out 11-16 % too dark against Cycles.
+    Cells never tallied (flown through) have no fluence and add nothing to their neighbours."""
+    light, fluence = tally[..., :3], tally[..., 3:]
+    ratio = smooth(light, 3, passes=1) / np.maximum(smooth(fluence, 3, passes=1), np.float32(1e-30))
+    return np.ascontiguousarray(fluence * ratio, np.float32)
 
 
 def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:
