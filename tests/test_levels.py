@@ -194,7 +194,7 @@ def test_the_shadow_cascades_follow_exact_sun_rays_at_every_level():
     packed = V.pack(scene.volumes)
     sun = scene.sun.direction()
     shadow = R.shadow_volume(packed, None, sun, preset, scene.levels)
-    assert shadow.transmittance.shape[0] == len(scene.levels) == 4
+    assert shadow.optical_depth.shape[0] == len(scene.levels) == 4
     assert shadow.cell[0] <= R.MAX_SHADOW_COARSENING * preset["shadow_voxels"] * 200.0
     rng = np.random.default_rng(3)
     for number, volume in enumerate(scene.volumes):

@@ -159,12 +159,21 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
 
 
 @njit(cache=True)
-def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float, first: int = 0) -> float:
-    """Cloud transmittance towards the sun from the finest cascade of the shadow volume (from ``first`` on) that
+def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float) -> float:
+    """Cloud transmittance towards the sun from the shadow volume: exp(-optical depth), the optical depth
+    interpolated between nodes.  (Interpolating the transmittance itself overstated it at lit faces, where it falls
+    within a few metres: a side-lit cumulus congestus at 60 m nodes came out 4 times too bright in single
+    scattering against exact sun rays and Cycles.)"""
+    return math.exp(-shadow_depth(shadow, x, y, z, 0))
+
+
+@njit(cache=True)
+def shadow_depth(shadow: ShadowVolume, x: float, y: float, z: float, first: int) -> float:
+    """Cloud optical depth towards the sun from the finest cascade of the shadow volume (from ``first`` on) that
     holds the point.  A cascade holds the points of its columns short of its sunward end; its columns start from
     the coarser cascades, so it adds the clouds beyond it.  Points beyond the last cascade, away from the sun, take
     the full depth of their column; points beside it or on its sun's side see no clouds."""
-    cascades, nu, nv, nw = shadow.transmittance.shape
+    cascades, nu, nv, nw = shadow.optical_depth.shape
     a = shadow.axes
     pu = x * a[0, 0] + y * a[0, 1] + z * a[0, 2]
     pv = x * a[1, 0] + y * a[1, 1] + z * a[1, 2]
@@ -177,15 +186,15 @@ def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float, first: int
             continue
         if fk < 0.0 and c < cascades - 1:
             continue            # clouds of a coarser cascade may lie between the point and this one
-        return min(1.0, max(0.0, interpolate.trilinear(shadow.transmittance[c], fi, fj, fk)))
-    return 1.0
+        return max(0.0, interpolate.trilinear(shadow.optical_depth[c], fi, fj, fk))
+    return 0.0
 
 
 @njit(parallel=True, cache=True)
 def build_shadow(values: np.ndarray, cascade: int, shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> None:
-    """Fill cascade ``cascade`` of the light-space shadow volume, ``values`` (shadow.transmittance[cascade] itself:
+    """Fill cascade ``cascade`` of the light-space shadow volume, ``values`` (shadow.optical_depth[cascade] itself:
     numba's parallel loops lose writes made through a record's fields), after the coarser cascades: each column is
-    one sun ray, integrated from its sunward end, where it takes the coarser cascades' transmittance."""
+    one sun ray, integrated from its sunward end, where it takes the coarser cascades' optical depth."""
     nu, nv, nw = values.shape
     a = shadow.axes
     cell, step = shadow.cell[cascade], shadow.step[cascade]
@@ -198,16 +207,15 @@ def build_shadow(values: np.ndarray, cascade: int, shadow: ShadowVolume, clouds:
         by = cu * a[0, 1] + cv * a[1, 1]
         bz = cu * a[0, 2] + cv * a[1, 2]
         w = w0 + (nw - 1) * step
-        start = shadow_lookup(shadow, bx + w * a[2, 0], by + w * a[2, 1], bz + w * a[2, 2], cascade + 1)
-        tau = 0.0
-        values[i, j, nw - 1] = start
+        tau = shadow_depth(shadow, bx + w * a[2, 0], by + w * a[2, 1], bz + w * a[2, 2], cascade + 1)
+        values[i, j, nw - 1] = tau
         for k in range(nw - 2, -1, -1):
             w = w0 + (k + 0.5) * step
             x, y, z = bx + w * a[2, 0], by + w * a[2, 1], bz + w * a[2, 2]
             if vol.occupied(clouds, x, y, z):
                 s, _ = cloud_values(clouds, model, x, y, z)
                 tau += s * step
-            values[i, j, k] = start * math.exp(-tau)
+            values[i, j, k] = tau
 
 
 @njit(inline="always", cache=True)

@@ -48,10 +48,10 @@ class Lighting(NamedTuple):
 
 
 class ShadowVolume(NamedTuple):
-    """Cloud transmittance towards the sun on light-space grids, one cascade per level of detail, finest first:
+    """Cloud optical depth towards the sun on light-space grids, one cascade per level of detail, finest first:
     node (i, j, k) of cascade c lies at (u0 + i cell) U + (v0 + j cell) V + (w0 + k step) W, with (u0, v0, w0) =
     origin[c], cell = cell[c], step = step[c] and W pointing at the sun."""
-    transmittance: np.ndarray   # (cascades, nu, nv, nw) float32
+    optical_depth: np.ndarray   # (cascades, nu, nv, nw) float32: of the clouds from the node to the sun
     origin: np.ndarray          # (cascades, 3): u0, v0, w0
     cell: np.ndarray            # (cascades,)
     step: np.ndarray            # (cascades,)
@@ -148,7 +148,7 @@ def empty_clouds() -> Clouds:
 
 
 def no_shadow() -> ShadowVolume:
-    return ShadowVolume(np.ones((1, 2, 2, 2), np.float32), np.zeros((1, 3)), np.ones(1), np.ones(1), np.eye(3))
+    return ShadowVolume(np.zeros((1, 2, 2, 2), np.float32), np.zeros((1, 3)), np.ones(1), np.ones(1), np.eye(3))
 
 
 def flat_ground(albedo: np.ndarray, sky_irradiance: np.ndarray) -> Ground:

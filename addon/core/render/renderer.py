@@ -222,10 +222,10 @@ def shadow_volume(packed: PackedVolumes, model: Model | None, sun: np.ndarray, p
         scale = 1.0
     else:                                   # keep the cascades within memory (and their build time)
         dims = dims_for(scale)
-    shadow = records.ShadowVolume(np.ones([len(boxes)] + dims, np.float32), np.array([lo for lo, _ in spans]),
+    shadow = records.ShadowVolume(np.zeros([len(boxes)] + dims, np.float32), np.array([lo for lo, _ in spans]),
                                   cells * scale, steps * scale, axes)
     for cascade in range(len(boxes) - 1, -1, -1):
-        it.build_shadow(shadow.transmittance[cascade], cascade, shadow, c, model)
+        it.build_shadow(shadow.optical_depth[cascade], cascade, shadow, c, model)
     return shadow
 
 
