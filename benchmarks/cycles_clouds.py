@@ -1,18 +1,32 @@
 """Cloud scenes against converged Cycles path tracing: the engine's ``paper`` and ``multiple`` models and Cycles on
-the same baked VDB, sun only (black world, no air, no ground), Henyey-Greenstein g = 0.85, no absorption.
+the same VDB file, sun only (black world, no air, no ground), Henyey-Greenstein g = 0.85, no absorption.
 
-    .venv/bin/python benchmarks/cycles_clouds.py [--quick]
+    .venv/bin/python benchmarks/cycles_clouds.py [--quick] [--scenes sphere,cumulus_mediocris,...]
 
-(128 x 72 pixels; --quick: 64 samples, 0, 16 and 64 volume bounces; else 512 samples, 0, 16, 64 and 256.)
+(128 x 72 pixels; --quick: 64 samples, volume bounces 0, 16, 64; else 256 samples (512 for the cumulus
+mediocris), 256 volume bounces, and the convergence in bounces for the side light: 0, 16, 64, 256, and 1024 for the
+cumulus mediocris.)
 
-Scenes: a cumulus mediocris field in a 4 km box (40 m voxels), lit from the side, the front (sun behind the
-camera) and the back (sun behind the clouds).  Cycles renders are cached as .npy beside a JSON of their settings in
-benchmarks/results/cycles/ and reused while the scene and settings match.  Errors are over cloud pixels (the
-engine's cloud transmittance below 0.95), on 4 x 4 pixel block means (Cycles' own noise is large per pixel).
-Writes benchmarks/results/cycles_clouds.json and a picture per scene (engine paper | engine multiple | Cycles).
+Scenes, each lit from the side, the front (sun behind the camera) and the back (sun behind the clouds), sun 30 deg
+high: a cumulus mediocris field in a 4 km box (40 m voxels), the scene the light solve's filter was chosen on; held
+out from every choice: a homogeneous sphere (1 km radius, optical diameter 40), cumulus congestus, a stratocumulus
+deck and a nimbostratus seen from below, and a cumulonimbus.  Cycles renders are cached as .npy beside a JSON of
+their settings in benchmarks/results/cycles/, keyed by the grids' values (not the file's bytes: a VDB file has a
+new UUID every time it is written), and reused while the scene and settings match.
+
+Errors are over cloud pixels (the engine's cloud transmittance below 0.95), on 4 x 4 pixel block means (Cycles' own
+noise is large per pixel), for all of them and split into the lit side (blocks where the sun's single scattering,
+the ``paper`` model without ambient light, is above a quarter of its 90th percentile), the shadow side (the
+rest) and the base (blocks whose nearest cloud, at the depth pass, lies in the lowest 15 % of the clouds' height).
+Cycles' time to the engine's error: Cycles at 16 and 64 samples (another seed) against the reference give its
+error as a * samples^-1/2 and its time as t0 + k * samples, solved for the engine's RMSE, both errors less the
+reference's own noise (cycles_time_to).
+Writes benchmarks/results/cycles_clouds.json, cycles_clouds.png and a picture per scene (engine paper | engine
+multiple | Cycles).
 """
 from __future__ import annotations
 
+import argparse
 import atexit
 import dataclasses
 import hashlib
@@ -32,9 +46,9 @@ if "BLENDER_USER_RESOURCES" not in os.environ:
 
 import numpy as np  # noqa: E402
 
-from addon.core import bake, vdb  # noqa: E402
+from addon.core import bake, bundled, vdb  # noqa: E402
 from addon.core import sky as sky_mod  # noqa: E402
-from addon.core.render import image  # noqa: E402
+from addon.core.render import image, integrator  # noqa: E402
 from addon.core.render import phase as ph  # noqa: E402
 from addon.core.render import renderer as R  # noqa: E402
 from addon.core.render import volumes as V  # noqa: E402
@@ -44,35 +58,112 @@ CACHE = RESULTS / "cycles"
 G = 0.85
 WIDTH, HEIGHT = 128, 72
 LIGHTS = {"side": 90.0, "front": 180.0, "back": 0.0}     # sun azimuth from the camera's view direction (north)
-CYCLES_VERSION = 1
+CYCLES_VERSION = 2
+FITTED = ("cumulus_mediocris",)
 
 
-def cumulus_sky() -> sky_mod.Sky:
-    sky = sky_mod.load(ROOT / "examples" / "genres" / "cumulus_mediocris.toml")
-    domain = dataclasses.replace(sky.domain, x=(-2000.0, 2000.0), y=(-2000.0, 2000.0), voxel_size=40.0)
-    return dataclasses.replace(sky, domain=domain)
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A cloud VDB to write and the camera that frames it: ``genre`` with its preset over ``box`` (x, y, z ranges)
+    at ``voxel``, or (genre None) the homogeneous sphere; the camera looks along +y at the clouds' active box
+    from ``distance`` times its width, at ``height`` (m) or level with its middle."""
+    name: str
+    genre: str | None
+    box: tuple = ((-2000.0, 2000.0), (-2000.0, 2000.0), (0.0, 3500.0))
+    voxel: float = 40.0
+    distance: float = 1.75
+    height: float | None = None
+    samples: int = 256          # Cycles' samples per pixel for the reference (and each seed)
 
 
-def camera() -> R.Camera:
-    return R.Camera.look_at((0.0, -7000.0, 1200.0), (0.0, 0.0, 1300.0), focal_mm=35.0)
+SCENES = {s.name: s for s in (
+    Scene("cumulus_mediocris", "cumulus_mediocris", samples=512),
+    Scene("sphere", None, voxel=25.0),
+    Scene("cumulus_congestus", "cumulus_congestus", ((-3000.0, 3000.0), (-3000.0, 3000.0), (0.0, 6000.0)), 60.0),
+    Scene("stratocumulus", "stratocumulus", ((-3000.0, 3000.0), (-3000.0, 3000.0), (0.0, 2500.0)), 50.0,
+          distance=0.6, height=100.0),
+    Scene("nimbostratus", "nimbostratus", ((-4000.0, 4000.0), (-4000.0, 4000.0), (0.0, 5000.0)), 100.0,
+          distance=0.6, height=100.0),
+    Scene("cumulonimbus", "cumulonimbus", ((-14000.0, 6000.0), (-10000.0, 10000.0), (0.0, 12000.0)), 100.0),
+)}
+
+
+def write_vdb(scene: Scene, folder: Path) -> Path:
+    path = folder / f"{scene.name}.vdb"
+    if scene.genre is None:
+        return write_sphere(path, scene.voxel)
+    sky = sky_mod.load(ROOT / "examples" / "genres" / f"{scene.genre}.toml")
+    x, y, z = scene.box
+    domain = dataclasses.replace(sky.domain, x=x, y=y, z=z, voxel_size=scene.voxel, horizon_km=0.0)
+    return vdb.write(bake.bake(dataclasses.replace(sky, domain=domain)), path)
+
+
+def write_sphere(path: Path, voxel: float, radius: float = 1000.0, sigma: float = 0.02,
+                 centre: tuple = (0.0, 0.0, 2000.0)) -> Path:
+    n = int(np.ceil(2 * radius / voxel)) + 4
+    index = (np.arange(n) - (n - 1) / 2) * voxel
+    x, y, z = np.meshgrid(index, index, index, indexing="ij")
+    density = np.where(x * x + y * y + z * z <= radius * radius, sigma, 0.0).astype(np.float32)
+    openvdb = bundled.openvdb()
+    grids = []
+    for name, values in (("density", density), ("mu", (density > 0).astype(np.float32))):
+        grid = openvdb.FloatGrid(0.0)
+        grid.copyFromArray(values)
+        grid.prune(0.0)
+        transform = openvdb.createLinearTransform(voxelSize=voxel)
+        transform.postTranslate(tuple(float(c - (n - 1) / 2 * voxel) for c in centre))
+        grid.transform, grid.name, grid.gridClass = transform, name, openvdb.GridClass.FOG_VOLUME
+        grids.append(grid)
+    openvdb.write(str(path), grids=grids)
+    return path
+
+
+def camera(scene: Scene, volume: V.CloudVolume) -> R.Camera:
+    lo, hi = active_box(volume)
+    centre, width = (lo + hi) / 2, float(max(hi[0] - lo[0], hi[2] - lo[2]))
+    eye = (centre[0], lo[1] - scene.distance * width, centre[2] if scene.height is None else scene.height)
+    return R.Camera.look_at(eye, tuple(centre), focal_mm=35.0)
+
+
+def active_box(volume: V.CloudVolume) -> tuple[np.ndarray, np.ndarray]:
+    corners = np.concatenate([volume.origins, volume.origins + V.BRICK])
+    w = np.c_[corners, np.ones(len(corners))] @ volume.index_to_world.T
+    return w[:, :3].min(axis=0), w[:, :3].max(axis=0)
 
 
 def sun(light: str) -> R.Sun:
     return R.Sun(30.0, LIGHTS[light], irradiance=1.0)
 
 
-def engine(volume: V.CloudVolume, light: str, scattering: str, quality: str) -> tuple[R.RenderOutput, float]:
-    settings = R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, quality=quality,
+def engine(volume: V.CloudVolume, cam: R.Camera, light: str, scattering: str, quality: str,
+           ambient: bool = False) -> tuple[R.RenderOutput, float]:
+    settings = R.RenderSettings(atmosphere=False, ambient=ambient, ground=False, sun_disk=False, quality=quality,
                                 scattering=scattering, phase=ph.Phase("henyey_greenstein", g=G))
     t = time.perf_counter()
-    out = R.render(R.RenderScene(camera(), sun(light), [volume]), settings, WIDTH, HEIGHT)
+    out = R.render(R.RenderScene(cam, sun(light), [volume]), settings, WIDTH, HEIGHT)
     return out, time.perf_counter() - t
 
 
-def cycles(vdb_path: Path, light: str, bounces: int, samples: int, seed: int) -> tuple[np.ndarray, float]:
+def grids_hash(path: Path) -> str:
+    """The file's grids by value (names, transforms, active voxels), not its bytes."""
+    digest = hashlib.sha1()
+    grids, _ = bundled.openvdb().readAll(str(path))
+    for g in sorted(grids, key=lambda g: g.name):
+        lo, hi = g.evalActiveVoxelBoundingBox()
+        values = np.zeros([int(h) - int(a) + 1 for a, h in zip(lo, hi)], np.float32)
+        g.copyToArray(values, ijk=lo)
+        digest.update(f"{g.name}{lo}{g.transform.indexToWorld((0, 0, 0))}{g.transform.voxelSize()}".encode())
+        digest.update(values.tobytes())
+    return digest.hexdigest()[:16]
+
+
+def cycles(vdb_path: Path, grids: str, c: R.Camera, light: str, bounces: int, samples: int,
+           seed: int) -> tuple[np.ndarray, float]:
     """Cycles' linear radiance (H, W, 3), rows bottom to top, and its render time; cached."""
-    settings = {"vdb": hashlib.sha1(vdb_path.read_bytes()).hexdigest()[:16], "light": light, "bounces": bounces,
-                "samples": samples, "seed": seed, "size": [WIDTH, HEIGHT], "g": G, "version": CYCLES_VERSION}
+    settings = {"grids": grids, "camera": [*c.world_position(), *np.ravel(c.world_rotation()), c.focal_mm],
+                "light": light, "bounces": bounces, "samples": samples, "seed": seed, "size": [WIDTH, HEIGHT],
+                "g": G, "version": CYCLES_VERSION}
+    settings["camera"] = [round(float(v), 6) for v in settings["camera"]]
     name = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
     npy, meta = CACHE / f"{name}.npy", CACHE / f"{name}.json"
     if npy.exists() and meta.exists():
@@ -103,7 +194,6 @@ def cycles(vdb_path: Path, light: str, bounces: int, samples: int, seed: int) ->
     from mathutils import Matrix, Vector
     lamp.rotation_euler = (-Vector(s.direction())).to_track_quat("-Z", "Y").to_euler()
     scene.collection.objects.link(lamp)
-    c = camera()
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
     cam.data.lens, cam.data.sensor_width, cam.data.sensor_fit = c.focal_mm, c.sensor_mm, "AUTO"
     cam.data.clip_end = 1e6
@@ -148,11 +238,47 @@ def blocks(a: np.ndarray, n: int = 4) -> np.ndarray:
     return a[:h, :w].reshape(h // n, n, w // n, n, *a.shape[2:]).mean(axis=(1, 3))
 
 
-def compare(engine_rgb: np.ndarray, reference: np.ndarray, mask: np.ndarray) -> dict:
+def compare(engine_rgb: np.ndarray, reference: np.ndarray, mask: np.ndarray, share: float = 0.99) -> dict:
+    """Mean error and relative RMSE of 4 x 4 block means over the blocks with more than ``share`` of their pixels
+    in ``mask``."""
     e, r = blocks(engine_rgb.mean(axis=2)), blocks(reference.mean(axis=2))
-    m = blocks(mask.astype(float)) > 0.99
+    m = blocks(mask.astype(float)) > share
+    if m.sum() < 4 or r[m].mean() <= 0.0:
+        return {"mean_error": None, "rmse": None, "blocks": int(m.sum())}
     return {"mean_error": float(e[m].mean() / r[m].mean() - 1.0),
-            "rmse": float(np.sqrt(((e[m] - r[m]) ** 2).mean()) / r[m].mean())}
+            "rmse": float(np.sqrt(((e[m] - r[m]) ** 2).mean()) / r[m].mean()), "blocks": int(m.sum())}
+
+
+def regions(cloud: np.ndarray, single: np.ndarray, depth: np.ndarray, cam: R.Camera,
+            volume: V.CloudVolume) -> dict[str, np.ndarray]:
+    """Cloud pixels, and the lit side, shadow side and base among them (see the module's docstring)."""
+    rec = R.camera_record(cam, WIDTH, HEIGHT)
+    lo, hi = active_box(volume)
+    up = np.array([[integrator.camera_ray(rec, WIDTH, HEIGHT, i, j)[2] for i in range(WIDTH)]
+                   for j in range(HEIGHT)])
+    z = cam.world_position()[2] + np.where(np.isfinite(depth), depth, 0.0) * up
+    base = cloud & (z < lo[2] + 0.15 * (hi[2] - lo[2]))
+    value = single.mean(axis=2)
+    lit = cloud & ~base & (value > 0.25 * np.percentile(value[cloud], 90) if cloud.any() else False)
+    return {"all": cloud, "lit": lit, "shadow": cloud & ~base & ~lit, "base": base}
+
+
+def cycles_time_to(error: float, points: list[tuple[int, float, float]], seed_noise: float) -> dict:
+    """Cycles' samples and time to reach the engine's relative RMSE ``error`` against the reference, from
+    (samples, rmse, seconds) at a few sample counts.  Both errors hold the reference's own noise (seed_noise /
+    sqrt 2, two references differing by seed_noise), taken out in quadrature before they are compared; Cycles'
+    own error is a * samples^-1/2, its time t0 (loading, building) + k * samples."""
+    samples, rmse, seconds = (np.array(c, float) for c in zip(*points))
+    floor = seed_noise ** 2 / 2.0
+    own = np.sqrt(np.maximum(rmse ** 2 - floor, 1e-12))
+    a = float(np.exp(np.mean(np.log(own) + 0.5 * np.log(samples))))
+    k, t0 = (float(v) for v in np.polyfit(samples, seconds, 1))
+    engine_own = error ** 2 - floor
+    if engine_own <= 0.0:           # the engine's error is within the reference's noise: not measurable here
+        return {"cycles_samples_to_equal_rmse": None, "cycles_seconds_to_equal_rmse": None}
+    n = (a / np.sqrt(engine_own)) ** 2
+    return {"cycles_samples_to_equal_rmse": float(n), "cycles_seconds_to_equal_rmse": max(t0, 0.0) + k * n,
+            "cycles_sampling_seconds_to_equal_rmse": k * n}
 
 
 def picture(path: Path, images: list[np.ndarray]) -> None:
@@ -162,42 +288,110 @@ def picture(path: Path, images: list[np.ndarray]) -> None:
     Image.fromarray((strip[::-1] * 255).astype(np.uint8)).save(path)
 
 
-def main(quick: bool = False) -> None:
-    sky = cumulus_sky()
-    result = bake.bake(sky)
+def main(quick: bool = False, names: list[str] | None = None) -> None:
     work = Path(tempfile.mkdtemp(prefix="multigenre-bench-"))
+    rows = []
     try:
-        path = vdb.write(result, work / "cumulus.vdb")
-        volume = V.from_bake(result)
-        rows = []
-        convergence = [0, 16, 64] if quick else [0, 16, 64, 256]
-        samples = 64 if quick else 512
-        for light in LIGHTS:
-            refs = {b: cycles(path, light, b, samples, 1) for b in convergence}
-            reference, ref_seconds = refs[convergence[-1]]
-            other_seed, _ = cycles(path, light, convergence[-1], samples, 2)
-            paper, paper_s = engine(volume, light, "paper", "default")
-            mask = paper.transmittance < 0.95
-            row = {"scene": f"cumulus_mediocris_{light}", "cycles_seconds": ref_seconds,
-                   "cycles_seed_noise": compare(other_seed, reference, mask)["rmse"],
-                   "cycles_mean_by_bounces": {str(b): float(refs[b][0].mean(axis=2)[mask].mean())
-                                              for b in convergence},
-                   "paper_default": {**compare(paper.rgb, reference, mask), "seconds": paper_s},
-                   # Cycles with 0 volume bounces is single scattering: the paper's model.
-                   "paper_default_against_cycles_single": compare(paper.rgb, refs[0][0], mask)}
-            pictures = [paper.rgb]
-            for quality in ("draft", "default", "high"):
-                out, seconds = engine(volume, light, "multiple", quality)
-                row[f"multiple_{quality}"] = {**compare(out.rgb, reference, mask), "seconds": seconds}
-                if quality == "default":
-                    pictures.append(out.rgb)
-            picture(RESULTS / f"cycles_{row['scene']}.png", pictures + [reference])
-            rows.append(row)
-            print(json.dumps(row, indent=1), flush=True)
-        (RESULTS / "cycles_clouds.json").write_text(json.dumps(rows, indent=1))
+        for scene in [SCENES[n] for n in names or SCENES]:
+            path = write_vdb(scene, work)
+            grids = grids_hash(path)
+            volume = V.from_vdb(path)
+            cam = camera(scene, volume)
+            for light in LIGHTS:
+                rows.append(measure(scene, light, path, grids, volume, cam, quick))
+                print(json.dumps(rows[-1]), flush=True)
+            if names is None and not quick:       # saved as it goes: the whole run takes about an hour
+                (RESULTS / "cycles_clouds.json").write_text(json.dumps(rows, indent=1))
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    if names is None and not quick:
+        plot(rows)
+    table(rows)
+
+
+def measure(scene: Scene, light: str, path: Path, grids: str, volume: V.CloudVolume, cam: R.Camera,
+            quick: bool) -> dict:
+    samples = 64 if quick else scene.samples
+    top = 64 if quick else 256
+    convergence = ([0, 16, 64] if quick else [0, 16, 64, top]) if light == "side" else [0, top]
+    if light == "side" and scene.name in FITTED and not quick:
+        convergence.append(1024)
+    refs = {b: cycles(path, grids, cam, light, b, samples, 1) for b in convergence}
+    reference, ref_seconds = refs[top]
+    paper, paper_s = engine(volume, cam, light, "paper", "default")
+    cloud = paper.transmittance < 0.95
+    masks = regions(cloud, paper.rgb, paper.depth, cam, volume)
+    blocks_of_cloud = np.repeat(np.repeat(blocks(cloud.astype(float)) > 0.99, 4, 0), 4, 1)
+    blocks_of_cloud = np.pad(blocks_of_cloud, [(0, HEIGHT - blocks_of_cloud.shape[0]),
+                                               (0, WIDTH - blocks_of_cloud.shape[1])])
+    row = {"scene": scene.name, "light": light, "held_out": scene.name not in FITTED,
+           "cycles_seconds": ref_seconds, "cloud_pixels": int(cloud.sum()),
+           "cycles_seed_noise": compare(cycles(path, grids, cam, light, top, samples, 2)[0], reference, cloud)["rmse"],
+           "cycles_mean_by_bounces": {str(b): float(refs[b][0].mean(axis=2)[cloud].mean()) for b in convergence},
+           "paper_default": {**compare(paper.rgb, reference, cloud), "seconds": paper_s},
+           # Cycles with 0 volume bounces is single scattering: the paper's model.
+           "paper_default_against_cycles_single": compare(paper.rgb, refs[0][0], cloud)}
+    if not quick:
+        row["cycles_by_samples"] = [(n, compare(cycles(path, grids, cam, light, top, n, 3)[0], reference,
+                                                cloud)["rmse"], cycles(path, grids, cam, light, top, n, 3)[1])
+                                    for n in (16, 64)]
+    pictures = [paper.rgb]
+    for quality in ("draft", "default", "high"):
+        out, seconds = engine(volume, cam, light, "multiple", quality)
+        cell = {"seconds": seconds, **compare(out.rgb, reference, cloud),
+                # A block counts for a region when three quarters of its pixels are in it (and all are cloud).
+                "regions": {k: compare(out.rgb, reference, m & blocks_of_cloud, 0.74)
+                            for k, m in masks.items() if k != "all"}}
+        if not quick:
+            cell.update(cycles_time_to(cell["rmse"], row["cycles_by_samples"], row["cycles_seed_noise"]))
+        row[f"multiple_{quality}"] = cell
+        if quality == "default":
+            pictures.append(out.rgb)
+    picture(RESULTS / f"cycles_{scene.name}_{light}.png", pictures + [reference])
+    return row
+
+
+def table(rows: list[dict]) -> None:
+    def pct(c: dict, key: str = "mean_error") -> str:
+        return "—" if c.get(key) is None else f"{c[key]:+.0%}" if key == "mean_error" else f"{c[key]:.0%}"
+    print("| scene | light | Cycles mean by bounces | Cycles seed noise | paper | multiple draft | multiple default "
+          "| default: lit / shadow / base (mean) | Cycles to equal RMSE |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        d = r["multiple_default"]
+        bounces = " / ".join(f"{v:.4g}" for v in r["cycles_mean_by_bounces"].values())
+        split = " / ".join(pct(d["regions"][k]) for k in ("lit", "shadow", "base"))
+        equal, n = d.get("cycles_seconds_to_equal_rmse"), d.get("cycles_samples_to_equal_rmse")
+        equal = "—" if equal is None else f"{n:.0f} samples, {equal:.1f} s ({equal / d['seconds']:.0f}×)"
+        print(f"| {r['scene']}{'' if r['held_out'] else ' (fitted)'} | {r['light']} | {bounces} "
+              f"({r['cycles_seconds']:.0f} s) | {pct(r, 'cycles_seed_noise')} | {pct(r['paper_default'])} / "
+              f"{pct(r['paper_default'], 'rmse')} | {pct(r['multiple_draft'])} / {pct(r['multiple_draft'], 'rmse')} "
+              f"| {pct(d)} / {pct(d, 'rmse')} ({d['seconds']:.1f} s) | {split} | {equal} |")
+
+
+def plot(rows: list[dict]) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for (quality, marker), colour in zip((("draft", "s"), ("default", "o"), ("high", "^")), ("C0", "C1", "C2")):
+        for held in (False, True):
+            sel = [r[f"multiple_{quality}"] for r in rows if r["held_out"] == held]
+            ax.scatter([100 * c["mean_error"] for c in sel], [100 * c["rmse"] for c in sel], marker=marker,
+                       facecolors="none" if held else colour, edgecolors=colour,
+                       label=f"{quality}{' (held out: open)' if held else ' (fitted)'}")
+    ax.axvspan(-5, 5, color="green", alpha=0.08)
+    ax.axhline(10, color="grey", ls=":", lw=0.8)
+    ax.set(xlabel="mean cloud radiance error against Cycles (%)", ylabel="relative RMSE of 4×4 blocks (%)",
+           title="multiple scattering against Cycles, per scene and light")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "cycles_clouds.png", dpi=110)
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--scenes", help="comma-separated scene names (" + ", ".join(SCENES) + "); not saved")
+    args = parser.parse_args()
+    main(args.quick, args.scenes.split(",") if args.scenes else None)
