@@ -280,3 +280,24 @@ def test_a_homogeneous_box_has_its_exact_optical_depth_along_each_axis(n, axis):
     volume = V.CloudVolume.from_dense(s, np.ones_like(s), m)
     out = R.render(R.RenderScene(camera, R.Sun(45.0, 30.0), [volume]), settings, 1, 1)
     assert -math.log(out.transmittance[0, 0]) == pytest.approx(2.0, abs=1e-3)
+
+
+def test_the_shadow_volume_lights_a_dense_face_as_exact_sun_rays_do():
+    # sigma 0.1 /m (mean free path 10 m) in 50 m voxels: the transmittance towards the sun falls from 1 to
+    # exp(-5) within one node of the lit face, and the camera sees the face's first metres.  Interpolating the
+    # transmittance between nodes made a side-lit cumulus congestus 4 times too bright in single scattering; the
+    # volume interpolates the optical depth.  Measured on this box: -22 % against exact sun rays (+79 % when the
+    # volume held the transmittance).
+    h, n = 50.0, 24
+    s = np.full((n, n, n), 0.1, np.float32)
+    m = np.diag([h, h, h, 1.0])
+    m[:3, 3] = 0.5 * h
+    volume = V.CloudVolume.from_dense(s, np.ones_like(s), m)
+    centre = np.full(3, 0.5 * n * h)
+    camera = R.Camera.look_at(tuple(centre + (8000.0, -6000.0, 0.0)), tuple(centre), focal_mm=200.0)
+    means = {}
+    for shadows in ("exact", "volume"):
+        settings = clouds_only(quality="default", preset_overrides={"cloud_shadows": shadows})
+        out = R.render(R.RenderScene(camera, R.Sun(30.0, 90.0), [volume]), settings, 24, 24)     # sun from +x
+        means[shadows] = out.rgb[out.transmittance < 0.5].mean()
+    assert means["volume"] == pytest.approx(means["exact"], rel=0.3), means
