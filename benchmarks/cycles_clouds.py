@@ -135,9 +135,9 @@ def sun(light: str) -> R.Sun:
     return R.Sun(30.0, LIGHTS[light], irradiance=1.0)
 
 
-def engine(volume: V.CloudVolume, cam: R.Camera, light: str, scattering: str, quality: str,
-           ambient: bool = False) -> tuple[R.RenderOutput, float]:
-    settings = R.RenderSettings(atmosphere=False, ambient=ambient, ground=False, sun_disk=False, quality=quality,
+def engine(volume: V.CloudVolume, cam: R.Camera, light: str, scattering: str,
+           quality: str) -> tuple[R.RenderOutput, float]:
+    settings = R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, quality=quality,
                                 scattering=scattering, phase=ph.Phase("henyey_greenstein", g=G))
     t = time.perf_counter()
     out = R.render(R.RenderScene(cam, sun(light), [volume]), settings, WIDTH, HEIGHT)
@@ -238,11 +238,14 @@ def blocks(a: np.ndarray, n: int = 4) -> np.ndarray:
     return a[:h, :w].reshape(h // n, n, w // n, n, *a.shape[2:]).mean(axis=(1, 3))
 
 
-def compare(engine_rgb: np.ndarray, reference: np.ndarray, mask: np.ndarray, share: float = 0.99) -> dict:
+def compare(engine_rgb: np.ndarray, reference: np.ndarray, mask: np.ndarray, share: float = 0.99,
+            cloud: np.ndarray | None = None) -> dict:
     """Mean error and relative RMSE of 4 x 4 block means over the blocks with more than ``share`` of their pixels
-    in ``mask``."""
+    in ``mask`` (and, given ``cloud``, all of them cloud)."""
     e, r = blocks(engine_rgb.mean(axis=2)), blocks(reference.mean(axis=2))
     m = blocks(mask.astype(float)) > share
+    if cloud is not None:
+        m &= blocks(cloud.astype(float)) > 0.99
     if m.sum() < 4 or r[m].mean() <= 0.0:
         return {"mean_error": None, "rmse": None, "blocks": int(m.sum())}
     return {"mean_error": float(e[m].mean() / r[m].mean() - 1.0),
@@ -321,9 +324,6 @@ def measure(scene: Scene, light: str, path: Path, grids: str, volume: V.CloudVol
     paper, paper_s = engine(volume, cam, light, "paper", "default")
     cloud = paper.transmittance < 0.95
     masks = regions(cloud, paper.rgb, paper.depth, cam, volume)
-    blocks_of_cloud = np.repeat(np.repeat(blocks(cloud.astype(float)) > 0.99, 4, 0), 4, 1)
-    blocks_of_cloud = np.pad(blocks_of_cloud, [(0, HEIGHT - blocks_of_cloud.shape[0]),
-                                               (0, WIDTH - blocks_of_cloud.shape[1])])
     row = {"scene": scene.name, "light": light, "held_out": scene.name not in FITTED,
            "cycles_seconds": ref_seconds, "cloud_pixels": int(cloud.sum()),
            "cycles_seed_noise": compare(cycles(path, grids, cam, light, top, samples, 2)[0], reference, cloud)["rmse"],
@@ -332,15 +332,16 @@ def measure(scene: Scene, light: str, path: Path, grids: str, volume: V.CloudVol
            # Cycles with 0 volume bounces is single scattering: the paper's model.
            "paper_default_against_cycles_single": compare(paper.rgb, refs[0][0], cloud)}
     if not quick:
-        row["cycles_by_samples"] = [(n, compare(cycles(path, grids, cam, light, top, n, 3)[0], reference,
-                                                cloud)["rmse"], cycles(path, grids, cam, light, top, n, 3)[1])
-                                    for n in (16, 64)]
+        row["cycles_by_samples"] = []
+        for n in (16, 64):
+            rgb, seconds = cycles(path, grids, cam, light, top, n, 3)
+            row["cycles_by_samples"].append((n, compare(rgb, reference, cloud)["rmse"], seconds))
     pictures = [paper.rgb]
     for quality in ("draft", "default", "high"):
         out, seconds = engine(volume, cam, light, "multiple", quality)
         cell = {"seconds": seconds, **compare(out.rgb, reference, cloud),
                 # A block counts for a region when three quarters of its pixels are in it (and all are cloud).
-                "regions": {k: compare(out.rgb, reference, m & blocks_of_cloud, 0.74)
+                "regions": {k: compare(out.rgb, reference, m, 0.74, cloud)
                             for k, m in masks.items() if k != "all"}}
         if not quick:
             cell.update(cycles_time_to(cell["rmse"], row["cycles_by_samples"], row["cycles_seed_noise"]))
