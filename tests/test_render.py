@@ -301,3 +301,19 @@ def test_the_shadow_volume_lights_a_dense_face_as_exact_sun_rays_do():
         out = R.render(R.RenderScene(camera, R.Sun(30.0, 90.0), [volume]), settings, 24, 24)     # sun from +x
         means[shadows] = out.rgb[out.transmittance < 0.5].mean()
     assert means["volume"] == pytest.approx(means["exact"], rel=0.3), means
+
+
+def test_the_per_sample_kernels_count_no_references():
+    """records.py: numba's reference counting around functions that take records made a step through the air 5
+    times slower; the kernels that run per sample or per photon are compiled without it (a test cannot time them,
+    so this keeps the option from being lost in an edit)."""
+    from addon.core import levels
+    from addon.core.render import integrator as it
+    from addon.core.render import light_solve
+    per_sample = [it.trace, it._march_air, it._march_clouds, it.cloud_optical_depth, it.shadow_lookup,
+                  it.shadow_depth, it.scattered_in, it.ground_radiance, it.ground_scattered, it.terrain_hit,
+                  it.render_rows, it.build_shadow, V.sample, V.brick_skip, V.occupied, levels.weight,
+                  light_solve._trace]
+    counting = [k.py_func.__name__ for k in per_sample if k.targetoptions.get("_nrt") is not False]
+    assert not counting, f"kernels compiled with reference counting: {counting}"
+    assert it.step.targetoptions.get("inline") == "always"

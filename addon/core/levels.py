@@ -174,7 +174,7 @@ def _outside(x: float, y: float, x0: float, x1: float, y0: float, y1: float) -> 
     return max(abs(x - 0.5 * (x0 + x1)) - 0.5 * (x1 - x0), abs(y - 0.5 * (y0 + y1)) - 0.5 * (y1 - y0))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def weight(r: np.ndarray, x: float, y: float) -> float:
     """The weight of a level's clouds (and light) at (x, y): it fades in across the band inside the level it
     surrounds and out across the band inside its own edge; each level's clouds reach one of its voxels past its

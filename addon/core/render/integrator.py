@@ -131,7 +131,7 @@ def _cloud_values(clouds, model, x, y, z):  # noqa: ANN001, ANN202
     return lambda clouds, model, x, y, z: model_mod.F(model, x, y, z)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, float], clouds: Clouds,
                         model: Model | None, step_voxels: float, skip_step: float) -> float:
     """Optical depth of the clouds from p along d, to the edge of the volumes' box, in steps of ``step_voxels``
@@ -158,7 +158,7 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
     return tau
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float) -> float:
     """Cloud transmittance towards the sun from the shadow volume: exp(-optical depth), the optical depth
     interpolated between nodes.  (Interpolating the transmittance itself overstated it at lit faces, where it falls
@@ -167,7 +167,7 @@ def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float) -> float:
     return math.exp(-shadow_depth(shadow, x, y, z, 0))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def shadow_depth(shadow: ShadowVolume, x: float, y: float, z: float, first: int) -> float:
     """Cloud optical depth towards the sun from the finest cascade of the shadow volume (from ``first`` on) that
     holds the point.  A cascade holds the points of its columns short of its sunward end; its columns start from
@@ -190,7 +190,7 @@ def shadow_depth(shadow: ShadowVolume, x: float, y: float, z: float, first: int)
     return 0.0
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, _nrt=False)
 def build_shadow(values: np.ndarray, cascade: int, shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> None:
     """Fill cascade ``cascade`` of the light-space shadow volume, ``values`` (shadow.optical_depth[cascade] itself:
     numba's parallel loops lose writes made through a record's fields), after the coarser cascades: each column is
@@ -264,7 +264,7 @@ def j_cl_source(c: int, ray: Ray, sigma_cl: float, diffuse: tuple[float, float, 
     return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + diffuse[c])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
     """The light solve's scattered light towards the camera at p, per unit sigma (RGB), trilinear between the
     coarse cells' centres (light_solve.py), each level's field weighted as its clouds."""
@@ -281,7 +281,7 @@ def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[floa
     return r, g, b
 
 
-@njit(cache=True)
+@njit(inline="always", cache=True)
 def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: Settings, lighting: Lighting,
          shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> tuple[Path, float]:
     """One step of equations 4 and 5, from t to t + dt, with the sources at the step's midpoint p:
@@ -343,7 +343,7 @@ def _set(rgb: tuple[float, float, float], c: int, value: float) -> tuple[float, 
     return (rgb[0], rgb[1], value)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, media: Media) -> Path:
     """Equation 4 over [t0, t1] in ``steps`` equal steps, outside the clouds' box."""
     if t1 <= t0:
@@ -355,7 +355,7 @@ def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, media: Me
     return path
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> tuple[Path, float]:
     """Equations 4 and 5 through the clouds' box, skipping empty bricks; returns the path and where the clouds
     became opaque (cloud transmittance below 1/2; inf if never)."""
@@ -391,7 +391,7 @@ def terrain_height(ground: Ground, x: float, y: float) -> float:
     return interpolate.bilinear(ground.heights, row, column)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def terrain_hit(ground: Ground, o: tuple[float, float, float], d: tuple[float, float, float], t_max: float) -> float:
     """First distance where the ray goes below the height field (inf if never before t_max)."""
     if not ground.terrain:
@@ -451,7 +451,7 @@ def ground_hit(o: tuple[float, float, float], d: tuple[float, float, float], t_m
     return t_ground, False
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Media, ground: Ground) -> tuple[float,
                     float, float]:
     """R(s): the Lambertian ground at p, lit by the sun through the air and the clouds and by the sky (RGB)."""
@@ -476,7 +476,7 @@ def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Medi
             a[2] / math.pi * (e[2] * cos_n * t_atm_sun[2] * t_cl_sun + sky[2]))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ground_scattered(lighting: Lighting, x: float, y: float, clear: np.ndarray) -> tuple[float, float, float]:
     """The ground's diffuse irradiance in the multiple-scattering model: the light solve's (sky light and light
     scattered by the clouds) over each level's grid, weighted as the level's clouds, the clear sky's ``clear``
@@ -500,7 +500,7 @@ def ground_scattered(lighting: Lighting, x: float, y: float, clear: np.ndarray) 
     return r + rest * clear[0], g + rest * clear[1], b + rest * clear[2]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tuple[float, float], scene: Scene,
           out: np.ndarray) -> float:
     """Equation 3 along one ray: out[0:3] the radiance L, out[3] the clouds' transmittance T_cl.
@@ -551,7 +551,7 @@ def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tu
     return depth
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, _nrt=False)
 def render_rows(rows: tuple[int, int], camera: Camera, settings: Settings, lighting: Lighting, shadow: ShadowVolume,
                 ground: Ground, clouds: Clouds, model: Model | None, phase: Phase, image: np.ndarray) -> None:
     """Render rows[0]..rows[1]-1 of ``image`` (H, W, IMAGE_CHANNELS), rows bottom to top: the radiance, the

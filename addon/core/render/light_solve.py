@@ -222,7 +222,7 @@ def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float
 COLLIDED, GROUND, LEFT = 1, 2, 3
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float, dz: float,
            w: tuple[float, float, float], scattered: bool, tally: np.ndarray, ground: np.ndarray,
            flux: np.ndarray) -> np.uint64:

@@ -5,6 +5,13 @@ cost of a plain argument.  Each record is flat (its fields are arrays and number
 loops cannot take nested tuples, so the parallel kernels take the flat records and put them together into a
 ``Scene`` inside the loop.  The Python-side descriptions (``core.sky.Camera``, ``core.sky.Sun``,
 ``RenderSettings``, ``CloudVolume``) build them; nothing here is computed.
+
+A record's cost is not in reading it but in numba's reference counting: each function that takes records counts a
+reference to every array in them on entry and releases it on exit (an atomic operation each), and its pruning
+cannot remove the pairs around a call.  A step through the air took 345 ns this way against 70 ns for the same
+arithmetic on plain arrays.  So the kernels that run per sample or per photon are compiled with ``_nrt=False``
+(numba's runtime off: they allocate nothing, and the caller holds the arrays alive), and ``step`` is inlined into
+the marches; tests/test_render.py lists them.
 """
 from __future__ import annotations
 

@@ -480,7 +480,7 @@ def _index(m: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, f
             m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
     """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside); voxels not
     stored count as 0."""
@@ -535,7 +535,7 @@ def _cell_exit(f: float, g: float, n: int, cell: int, size: int) -> float:
     return np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float) -> tuple[bool, float]:
     """Whether any volume's brick at a world point holds cloud, and then the finest voxel size of those volumes
     (the march steps by it, so a volume of fine voxels does not slow the march through coarse ones); if none
@@ -587,7 +587,7 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
     return False, skip
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def occupied(clouds: Clouds, x: float, y: float, z: float) -> bool:
     """Whether any volume's brick at a world point holds cloud."""
     for k in range(clouds.layout.shape[0]):
