@@ -147,3 +147,57 @@ def test_a_scene_reuses_its_light_solve_until_an_input_changes():
     scene.camera = R.Camera.look_at((0.0, -5000.0, 2500.0), (0.0, 0.0, 2500.0))
     R.render(scene, settings, 12, 8)
     assert key not in scene.light_cache and len(scene.light_cache) == 1
+
+
+def test_the_light_under_a_deck_has_the_fluence_of_a_diffuse_field():
+    # A deck of tau = 16 over 16 km, its base 1.5 km over a black ground, the sun overhead: under its middle the
+    # light it lets through is diffuse, and the fluence of such a field is 1.5 to 1.9 times its flux on the
+    # ground (2 for a Lambertian field over the whole hemisphere; 1.68 over the 79 deg the deck spans there, 1.57
+    # with the (1 + 1.5 mu) limb darkening of a thick slab's diffuse light).  Ground flux and air fluence are
+    # separate tallies: the photons' flights through the empty cells, the air cells' size and 4 pi all count
+    # (measured: 1.68).
+    n, voxel, thickness, base = 32, 500.0, 1000.0, 1500.0
+    s = np.zeros((n, n, 24), np.float32)
+    s[:, :, 2:22] = 16.0 / thickness
+    m = np.diag([voxel, voxel, thickness / 20, 1.0])
+    m[:3, 3] = (-voxel * (n - 1) / 2, -voxel * (n - 1) / 2, base - 1.5 * thickness / 20)
+    deck = V.CloudVolume.from_dense(s, np.ones_like(s), m, "deck")
+    field = solve(deck, albedo=0.0, sun=(0.0, 0.0, 1.0), preset={**PRESET, "light_photons_m": 0.4})
+    gx, gy = field.ground.shape[0] // 2, field.ground.shape[1] // 2
+    flux = field.ground[gx - 2:gx + 2, gy - 2:gy + 2, 0].mean()
+    ax, ay = field.air.shape[0] // 2, field.air.shape[1] // 2
+    fluence = 4.0 * math.pi * field.air[ax - 1:ax + 1, ay - 1:ay + 1, 0, 0].mean()
+    assert 1.5 < fluence / flux < 1.9
+    assert np.isfinite(field.air).all() and field.air.min() >= 0.0
+
+
+def test_the_air_adds_the_light_the_clouds_scattered_where_the_light_solve_has_it():
+    # A uniform field of cloud light (mean radiance E) over x in [2, 8] km, no sun: a horizontal ray at 1 km
+    # height gains E times the integral of the air's scattering coefficient and transmittance over that span,
+    # and nothing elsewhere (the default preset's 128 air steps over the ray's 10.24 km meet the span's ends).
+    from addon.core import levels
+    from addon.core.render import atmosphere as atm
+    from addon.core.render import integrator as it
+    e = np.array([0.3, 0.5, 0.7])
+    lo, cell = np.array([2000.0, -1000.0, 0.0]), 250.0
+    nx, ny, nz = 24, 8, 8
+    air = np.broadcast_to(e.astype(np.float32), (nx // 2, ny // 2, nz // 2, 3)).copy()
+    f = LS.Field(np.zeros((nx, ny, nz, 3), np.float32), np.zeros((nx, ny, 3), np.float32), air, lo, cell, {})
+    lut = atm.transmittance_lut()
+    lighting = records.Lighting(np.array([0.0, 0.0, 1.0]), np.zeros(3), 0.9999, 1e-4, np.zeros(3), np.zeros(3), lut,
+                                **LS.stacked([f], [levels.WHOLE]))
+    settings = R.RenderSettings(ground=False, sun_disk=False)
+    packed = V.pack([])
+    st = R.settings_record(settings, settings.preset(), packed)._replace(clouds=True)
+    scene = records.Scene(records.Media(st, lighting, records.no_shadow(), packed.clouds, None),
+                          records.flat_ground(np.zeros(3), np.zeros(3)), records.no_phase())
+    out = np.zeros(it.IMAGE_CHANNELS)
+    it.trace((0.0, 0.0, 1000.0), (1.0, 0.0, 0.0), (0.0, 10240.0), scene, out)
+    rayleigh, mie, extinction = atm.air_at(1000.0)
+    scattering, ext = np.array(rayleigh) + mie, np.array(extinction)
+    expected = e * scattering / ext * (np.exp(-ext * 2000.0) - np.exp(-ext * 8000.0))
+    np.testing.assert_allclose(out[:3], expected, rtol=0.01)
+    paper = st._replace(multiple=False)
+    it.trace((0.0, 0.0, 1000.0), (1.0, 0.0, 0.0), (0.0, 10240.0), scene._replace(
+        media=scene.media._replace(settings=paper)), out)
+    assert (out[:3] == 0.0).all()

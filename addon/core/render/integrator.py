@@ -23,6 +23,7 @@ from .. import interpolate, levels
 from .. import model as model_mod
 from . import atmosphere as atm
 from . import phase as ph
+from . import records
 from . import volumes as vol
 from .records import Media, Scene
 
@@ -247,12 +248,16 @@ def _air(x: float, y: float, z: float, t: float, lighting: Lighting) -> Air:
 
 
 @njit(inline="always", cache=True)
-def j_atm_source(c: int, ray: Ray, air: Air, t_cl_sun: float, lighting: Lighting) -> float:
+def j_atm_source(c: int, ray: Ray, air: Air, t_cl_sun: float, cloud_light: tuple[float, float, float],
+                 lighting: Lighting) -> float:
     """The integrand of equation 4 (J_atm) at p, channel c, without T(o, p): the air's single scattering of the
     sunlight, sigma_s_atm(p) P_atm(theta) T(p, sun) L_sun_atm, with T(p, sun) = T_atm(p, sun) T_cl(p, sun)
-    (``t_cl_sun`` is 1 in simplified mode)."""
+    (``t_cl_sun`` is 1 in simplified mode); in the multiple-scattering model, plus sigma_s_atm(p) times the mean
+    radiance of the light the clouds scattered (``cloud_light``, ``air_scattered_in``: isotropic, so the phase
+    functions integrate to 1 against it)."""
     return ((air.rayleigh_scattering[c] * ray.p_rayleigh + air.mie_scattering * ray.p_mie)
-            * air.sun_transmittance[c] * t_cl_sun * lighting.sun_irradiance[c])
+            * air.sun_transmittance[c] * t_cl_sun * lighting.sun_irradiance[c]
+            + (air.rayleigh_scattering[c] + air.mie_scattering) * cloud_light[c])
 
 
 @njit(inline="always", cache=True)
@@ -264,19 +269,37 @@ def j_cl_source(c: int, ray: Ray, sigma_cl: float, diffuse: tuple[float, float, 
     return sigma_cl * (ray.p_cl * t_cl_sun * lighting.l_sun_cl[c] + diffuse[c])
 
 
-@njit(cache=True, _nrt=False)
+@njit(inline="always", cache=True)
 def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
     """The light solve's scattered light towards the camera at p, per unit sigma (RGB), trilinear between the
     coarse cells' centres (light_solve.py), each level's field weighted as its clouds."""
+    return light_field(lighting.scattered, 1, False, lighting, x, y, z)
+
+
+@njit(inline="always", cache=True)
+def air_scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The mean radiance of the light the clouds scattered, at p (RGB), 0 outside the light solve's boxes."""
+    return light_field(lighting.scattered_air, records.AIR_CELLS, True, lighting, x, y, z)
+
+
+@njit(inline="always", cache=True)
+def light_field(fields: np.ndarray, cells: int, inside_only: bool, lighting: Lighting, x: float, y: float,
+                z: float) -> tuple[float, float, float]:
+    """One of the light solve's fields (F, nx, ny, nz, 3), in cubes of ``cells``^3 of its cells, at p: trilinear
+    between their centres, each level's field weighted as its clouds; beyond a field's box its edge value, or
+    nothing (``inside_only``)."""
     r, g, b = 0.0, 0.0, 0.0
     for f in range(lighting.scattered_dims.shape[0]):
         w = levels.weight(lighting.scattered_level[f], x, y)
         if w <= 0.0:
             continue
-        nx, ny, nz = lighting.scattered_dims[f]
-        o, cell = lighting.scattered_origin[f], lighting.scattered_cell[f]
-        fr, fg, fb = interpolate.trilinear_rgb(lighting.scattered[f, :nx, :ny, :nz], (x - o[0]) / cell - 0.5,
-                                               (y - o[1]) / cell - 0.5, (z - o[2]) / cell - 0.5)
+        d = lighting.scattered_dims[f]
+        nx, ny, nz = (d[0] + cells - 1) // cells, (d[1] + cells - 1) // cells, (d[2] + cells - 1) // cells
+        o, cell = lighting.scattered_origin[f], lighting.scattered_cell[f] * cells
+        u, v, s = (x - o[0]) / cell, (y - o[1]) / cell, (z - o[2]) / cell
+        if inside_only and (u < 0.0 or v < 0.0 or s < 0.0 or u > nx or v > ny or s > nz):
+            continue
+        fr, fg, fb = interpolate.trilinear_rgb(fields[f, :nx, :ny, :nz], u - 0.5, v - 0.5, s - 0.5)
         r, g, b = r + w * fr, g + w * fg, b + w * fb
     return r, g, b
 
@@ -287,6 +310,7 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     """One step of equations 4 and 5, from t to t + dt, with the sources at the step's midpoint p:
 
         S_atm = (sigma_s_rayleigh P_rayleigh + sigma_s_mie P_mie) T_atm(p, sun) [T_cl(p, sun), full mode] E_sun
+                [+ (sigma_s_rayleigh + sigma_s_mie) L_cloud light, multiple model]
         S_cl  = sigma_cl (P_cl T_cl(p, sun) L_sun_cl + mu A)
         J += T (S - S exp(-sigma_t dt)) / sigma_t,  T *= exp(-sigma_t dt),  sigma_t = sigma_t_atm + sigma_cl
 
@@ -305,6 +329,9 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     if settings.atmosphere and (not in_clouds or abs(tm - air.at) > AIR_REUSE_M):
         air = _air(x, y, z, tm, lighting)
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
+    cloud_light = (0.0, 0.0, 0.0)
+    if settings.multiple and settings.atmosphere and settings.clouds:
+        cloud_light = air_scattered_in(lighting, x, y, z)
     diffuse = (0.0, 0.0, 0.0)
     if sigma_cl > 0.0:
         if settings.multiple:
@@ -317,7 +344,7 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
         s_atm = 0.0
         sigma_t = sigma_cl
         if settings.atmosphere:
-            s_atm = j_atm_source(c, ray, air, t_cl_sun_air, lighting)
+            s_atm = j_atm_source(c, ray, air, t_cl_sun_air, cloud_light, lighting)
             sigma_t = air.extinction[c] + sigma_cl
         s_cl = j_cl_source(c, ray, sigma_cl, diffuse, t_cl_sun, lighting)
         tau = sigma_t * dt

@@ -13,8 +13,11 @@ function (a few stored moments of the field cannot hold a cloud's forward peak: 
 too bright on slabs).  A camera sample with scattering coefficient sigma adds sigma J (trilinear between cell
 centres) to the source of equation 5, in place of the paper's mu A.  The photons of the sun count once scattered
 (their unscattered light is the camera's exact single scattering); those of the sky always.  The ground's tally is
-its scattered and sky irradiance.  Transport is exact but for the coarse cells, the Henyey-Greenstein scattering
-inside the solve and the photons' noise; benchmarks/scattering.py measures the error.
+its scattered and sky irradiance.  The air is lit by what the clouds scattered: photons that have scattered in a
+cloud add their path to a third tally, the fluence of cloud light on cubes of AIR_CELLS^3 cells, read by the
+camera rays' air samples as an isotropic radiance (the light under a deck, the glow above one).  Transport is
+exact but for the coarse cells, the Henyey-Greenstein scattering inside the solve and the photons' noise;
+benchmarks/scattering.py measures the error.
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from numba import njit, prange
 
 from . import integrator as it
 from . import phase as ph
+from . import records
 from . import volumes as vol
 
 if TYPE_CHECKING:
@@ -42,6 +46,11 @@ MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are cap
 # and it goes on in the similar medium of the diffusion regime: sigma (1 - g), isotropic, which has the same
 # transport mean free path at a (1 - g)-th of the collisions (van de Hulst's similarity relation).
 SIMILARITY_ORDER = 30
+# A tally cell's channels: the light towards the camera (RGB), then the fluence (red).
+LIGHT, FLUENCE, CHANNELS = 0, 3, 4
+# The fluence of cloud light (the air's light) is smooth over many cells: it is tallied in cubes of AIR_CELLS^3
+# cells, so that a photon's flight through the clear air under a deck is a few deposits, not one per cell.
+AIR_CELLS = records.AIR_CELLS
 
 
 class LightGrid(NamedTuple):
@@ -62,18 +71,26 @@ class LightGrid(NamedTuple):
 
 
 class Field(NamedTuple):
-    """What the solve gives, RGB: per cell the scattered light towards the camera per unit sigma (W/m^2/sr), and
-    the ground's scattered and sky irradiance (W/m^2); the red channel's power balance (W): what entered the
-    box, left it, and was absorbed by the ground."""
+    """What the solve gives, RGB: per cell the scattered light towards the camera per unit sigma (W/m^2/sr) and the
+    mean radiance of the light the clouds scattered (W/m^2/sr, the fluence of cloud light over 4 pi), the
+    ground's scattered and sky irradiance (W/m^2); the red channel's power balance (W): what entered the box, left
+    it, and was absorbed by the ground."""
     values: np.ndarray          # (nx, ny, nz, 3) float32
     ground: np.ndarray          # (nx, ny, 3) float32
+    air: np.ndarray             # (nx, ny, nz, 3) float32
     origin: np.ndarray
     cell: float
     power: dict
 
 
+def air_dims(dims: tuple[int, int, int] | np.ndarray) -> tuple[int, int, int]:
+    """The air cells over a grid of ``dims`` cells (the last ones reach past its box)."""
+    return tuple(-(-int(n) // AIR_CELLS) for n in dims)
+
+
 def empty_field() -> Field:
-    return Field(np.zeros((1, 1, 1, 3), np.float32), np.zeros((1, 1, 3), np.float32), np.zeros(3), 1.0, {})
+    return Field(np.zeros((1, 1, 1, 3), np.float32), np.zeros((1, 1, 3), np.float32),
+                 np.zeros((1, 1, 1, 3), np.float32), np.zeros(3), 1.0, {})
 
 
 def stacked(fields: list[Field], places: list[np.ndarray]) -> dict[str, np.ndarray]:
@@ -81,11 +98,14 @@ def stacked(fields: list[Field], places: list[np.ndarray]) -> dict[str, np.ndarr
     padded to the largest."""
     dims = np.array([f.values.shape[:3] for f in fields], np.int64)
     values = np.zeros((len(fields), *dims.max(axis=0), 3), np.float32)
+    air = np.zeros((len(fields), *np.max([f.air.shape[:3] for f in fields], axis=0), 3), np.float32)
     ground = np.zeros((len(fields), *dims[:, :2].max(axis=0), 3), np.float32)
     for n, (f, (nx, ny, nz)) in enumerate(zip(fields, dims)):
         values[n, :nx, :ny, :nz] = f.values
+        ax, ay, az = f.air.shape[:3]
+        air[n, :ax, :ay, :az] = f.air
         ground[n, :nx, :ny] = f.ground
-    return {"scattered": values, "scattered_ground": ground,
+    return {"scattered": values, "scattered_ground": ground, "scattered_air": air,
             "scattered_origin": np.array([f.origin for f in fields], float),
             "scattered_cell": np.array([f.cell for f in fields], float), "scattered_dims": dims,
             "scattered_level": np.array(places, float).reshape(len(fields), -1)}
@@ -219,22 +239,47 @@ def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float
         cv[3] += w0 * length
 
 
+@njit(inline="always", cache=True)
+def _tally_air(air: np.ndarray, i: int, j: int, k: int, w0: float, w1: float, w2: float, length: float) -> None:
+    """Add a straight piece of a photon's path after a cloud scattered it, in cell (i, j, k), to the fluence of
+    cloud light of the coarser air cell that holds it."""
+    cv = air[i // AIR_CELLS, j // AIR_CELLS, k // AIR_CELLS]
+    cv[0] += w0 * length
+    cv[1] += w1 * length
+    cv[2] += w2 * length
+
+
+@njit(inline="always", cache=True)
+def _tally_flight(grid: LightGrid, air: np.ndarray, x: float, y: float, z: float, dx: float, dy: float, dz: float,
+                  w0: float, w1: float, w2: float, flight: float) -> None:
+    """A flight through empty cells into the fluence of cloud light: an air cell's length of path at a time, each
+    in the air cell that holds its middle (the cells the flight only grazes get their share from the filter)."""
+    pieces = max(1, int(math.ceil(flight / (AIR_CELLS * grid.cell))))
+    piece = flight / pieces
+    for n in range(pieces):
+        t = (n + 0.5) * piece
+        i, j, k = _cell_of(grid, x + t * dx, y + t * dy, z + t * dz)
+        _tally_air(air, i, j, k, w0, w1, w2, piece)
+
+
 COLLIDED, GROUND, LEFT = 1, 2, 3
 
 
 @njit(cache=True, _nrt=False)
 def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float, dz: float,
-           w: tuple[float, float, float], scattered: bool, tally: np.ndarray, ground: np.ndarray,
+           w: tuple[float, float, float], scattered: bool, tally: np.ndarray, air: np.ndarray, ground: np.ndarray,
            flux: np.ndarray) -> np.uint64:
     """Follow one photon of power w (RGB, W) from (x, y, z) along d until it leaves the box; add its path (once
-    scattered) to tally, its ground hits to ground, and to flux (red channel) the power that leaves the box [0]
-    and that the ground absorbs [1].  Far from the clouds (grid.empty >= 2) it flies through many cells at once."""
+    scattered) to tally and (once a cloud scattered it) to air, its ground hits to ground, and to flux (red
+    channel) the power that leaves the box [0] and that the ground absorbs [1].  Far from the clouds
+    (grid.empty >= 2) it flies through many cells at once."""
     nx, ny, nz = grid.sigma.shape
     cell = grid.cell
     ox, oy, oz = grid.origin[0], grid.origin[1], grid.origin[2]
     w0, w1, w2 = w
     start = max(w0, w1, w2)
     g, scale = grid.g, 1.0
+    cloud_light = False
     for order in range(MAX_EVENTS):
         if order == SIMILARITY_ORDER:
             g, scale = 0.0, 1.0 - grid.g
@@ -247,11 +292,13 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             if empty >= 2:                      # no cloud within empty - 1 cells
                 jump = (empty - 1) * cell
                 t_exit, to_ground = _box_exit(grid, x, y, z, dx, dy, dz)
+                flight = min(jump, t_exit)
+                if cloud_light:
+                    _tally_flight(grid, air, x, y, z, dx, dy, dz, w0, w1, w2, flight)
+                x, y, z = x + flight * dx, y + flight * dy, z + flight * dz
                 if t_exit <= jump:
-                    x, y, z = x + t_exit * dx, y + t_exit * dy, z + t_exit * dz
                     event = GROUND if to_ground else LEFT
                 else:
-                    x, y, z = x + jump * dx, y + jump * dy, z + jump * dz
                     i, j, k = _cell_of(grid, x, y, z)
                 continue
             tx = ((i + (1 if dx > 0.0 else 0)) * cell + ox - x) / dx if dx != 0.0 else math.inf
@@ -264,6 +311,8 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
                 event = COLLIDED
             if scattered and length > 0.0:
                 _tally(grid, tally, i, j, k, dx, dy, dz, w0, w1, w2, length)
+            if cloud_light and length > 0.0:
+                _tally_air(air, i, j, k, w0, w1, w2, length)
             x, y, z = x + length * dx, y + length * dy, z + length * dz
             if event == COLLIDED:
                 break
@@ -308,6 +357,7 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             state, u = _uniform(state)
             state, v = _uniform(state)
             dx, dy, dz = _turn(dx, dy, dz, hg_cos(g, u), 2.0 * math.pi * v)
+            cloud_light = True
         scattered = True
     return state
 
@@ -322,10 +372,10 @@ def _box_areas(grid: LightGrid) -> tuple[float, float, float]:
 
 @njit(parallel=True, cache=True)
 def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, batches: int, seed: int,
-              tally: np.ndarray, ground: np.ndarray, flux: np.ndarray) -> None:
+              tally: np.ndarray, air: np.ndarray, ground: np.ndarray, flux: np.ndarray) -> None:
     """Trace batches * BATCH photons of the sun (propagating along ``direction``, irradiance across the beam),
-    entering through the box's faces in proportion to their projected areas; tally[lane], ground[lane] and
-    flux[lane] as _trace's."""
+    entering through the box's faces in proportion to their projected areas; tally[lane], air[lane], ground[lane]
+    and flux[lane] as _trace's."""
     dx, dy, dz = direction[0], direction[1], direction[2]
     ax, ay, az = _box_areas(grid)
     px, py, pz = ax * abs(dx), ay * abs(dy), az * abs(dz)
@@ -343,11 +393,12 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, ba
                 a = (r0 + n * R3[0]) % 1.0 * total
                 face = 0 if a < px else (1 if a < px + py else 2)
                 x, y, z = _entry(grid, dx, dy, dz, face, (r1 + n * R3[1]) % 1.0, (r2 + n * R3[2]) % 1.0)
-                state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[lane], ground[lane], flux[lane])
+                state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[lane], air[lane], ground[lane],
+                               flux[lane])
 
 
 @njit(parallel=True, cache=True)
-def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, tally: np.ndarray,
+def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, tally: np.ndarray, air: np.ndarray,
               ground: np.ndarray, flux: np.ndarray) -> None:
     """Trace batches * BATCH photons of a uniform sky of ``radiance`` (over the upper hemisphere), entering through
     the top and the four sides; each face's photons are cosine-distributed about its inward normal."""
@@ -378,7 +429,8 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
                 state, u = _uniform(state)
                 state, v = _uniform(state)
                 x, y, z = _entry(grid, dx, dy, dz, face, u, v)
-                state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[lane], ground[lane], flux[lane])
+                state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[lane], air[lane], ground[lane],
+                               flux[lane])
 
 
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
@@ -404,7 +456,8 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
                      np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values)
-    tally = np.zeros((LANES, nx, ny, nz, 4), np.float32)
+    tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
+    air = np.zeros((LANES, *air_dims((nx, ny, nz)), 3), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)
     flux = np.zeros((LANES, 2))
     # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least
@@ -416,20 +469,23 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sky_area = math.pi * float(areas.sum())
     sun_power, sky_power = float(np.mean(l_sun_cl)) * sun_area, float(np.mean(sky_radiance)) * sky_area
     if sun_power + sky_power <= 0.0:
-        return Field(tally[0, ..., :3], ground[0], lo, cell, {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
+        return Field(tally[0, ..., :3], ground[0], air[0], lo, cell,
+                     {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
     batches = max(2, int(math.ceil(float(preset["light_photons_m"]) * 1e6 / BATCH)))
     sky_share = 0.0 if sky_power == 0.0 else (1.0 if sun_power == 0.0 else
                                               min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
     sky_batches = int(round(batches * sky_share))
     if batches - sky_batches:
-        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, ground, flux)
+        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, air, ground,
+                  flux)
     if sky_batches:
-        trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, ground, flux)
+        trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, air, ground, flux)
     entered = ((l_sun_cl[0] * sun_area if batches - sky_batches else 0.0)
                + (sky_radiance[0] * sky_area if sky_batches else 0.0))
     power = {"entered": float(entered), "left": float(flux[:, 0].sum()), "absorbed": float(flux[:, 1].sum())}
     values = filtered(tally.sum(axis=0)) / np.float32(cell ** 3)
-    return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), lo, cell, power)
+    air_light = smooth(air.sum(axis=0), 3) / np.float32(4.0 * math.pi * (AIR_CELLS * cell) ** 3)
+    return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
 
 
 def filtered(tally: np.ndarray) -> np.ndarray:
@@ -438,7 +494,7 @@ def filtered(tally: np.ndarray) -> np.ndarray:
     the fluence has none of it, and it holds the field's steep rise at a lit face.  Smoothing the light itself
     (two passes) blurred that rise into the cells behind it: clouds came out 11-16 % too dark against Cycles.
     Cells never tallied (flown through) have no fluence and add nothing to their neighbours."""
-    light, fluence = tally[..., :3], tally[..., 3:]
+    light, fluence = tally[..., LIGHT:FLUENCE], tally[..., FLUENCE:FLUENCE + 1]
     ratio = smooth(light, 3, passes=1) / np.maximum(smooth(fluence, 3, passes=1), np.float32(1e-30))
     return np.ascontiguousarray(fluence * ratio, np.float32)
 

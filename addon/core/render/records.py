@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 TILE = 4                    # bricks per tile of the clouds' two-level tables, along each axis
+AIR_CELLS = 2               # light-solve cells per air cell (Lighting.scattered_air), along each axis
 
 class Camera(NamedTuple):
     """A pinhole or equirectangular camera; it looks down its own -z axis."""
@@ -48,6 +49,8 @@ class Lighting(NamedTuple):
     # their levels' clouds (levels.weight of scattered_level[f]).
     scattered: np.ndarray       # (F, nx, ny, nz, 3) float32: scattered light towards the camera per unit sigma
     scattered_ground: np.ndarray    # (F, nx, ny, 3) float32: the ground's scattered and sky irradiance
+    scattered_air: np.ndarray   # (F, ax, ay, az, 3) float32: mean radiance of the light the clouds scattered, in
+    #                             cubes of AIR_CELLS^3 cells (ax = ceil(nx / AIR_CELLS) ...)
     scattered_origin: np.ndarray    # (F, 3)
     scattered_cell: np.ndarray      # (F,)
     scattered_dims: np.ndarray      # (F, 3) int64
