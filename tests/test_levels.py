@@ -205,7 +205,7 @@ def test_the_shadow_cascades_follow_exact_sun_rays_at_every_level():
             if V.sample(packed.clouds, *p)[0] <= 0.0:
                 continue
             exact = np.exp(-it.cloud_optical_depth(tuple(p), tuple(sun), packed.clouds, None, 0.25, 8 * 200.0))
-            errors.append(it.shadow_lookup(shadow, *p) - exact)
+            errors.append(it.shadow_lookup(shadow, *p, True) - exact)
         errors = np.abs(errors)
         assert errors.mean() < 0.08 and np.percentile(errors, 90) < 0.2, (number, errors.mean())
 

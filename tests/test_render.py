@@ -317,3 +317,28 @@ def test_the_per_sample_kernels_count_no_references():
     counting = [k.py_func.__name__ for k in per_sample if k.targetoptions.get("_nrt") is not False]
     assert not counting, f"kernels compiled with reference counting: {counting}"
     assert it.step.targetoptions.get("inline") == "always"
+
+
+def test_the_shadow_volume_keeps_the_mean_light_of_the_air_at_a_shadows_edge():
+    # A dense box's shadow on the air beside and under it: each air sample's transmittance towards the sun from the
+    # volume against an exact sun ray.  Across the sun's rays the volume averages transmittance, so over many
+    # samples the air is as lit as exact rays make it; averaging optical depth (as for cloud samples) darkens it
+    # (measured: mean error +0.008 against -0.049, mean |error| 0.031 against 0.050).
+    from addon.core.render import integrator as it
+    h, n = 50.0, 16
+    s = np.full((n, n, n), 0.1, np.float32)
+    m = np.diag([h, h, h, 1.0])
+    m[:3, 3] = (0.5 * h, 0.5 * h, 2000.0 + 0.5 * h)
+    packed = V.pack([V.CloudVolume.from_dense(s, np.ones_like(s), m)])
+    sun = R.Sun(40.0, 30.0).direction()
+    shadow = R.shadow_volume(packed, None, sun, R.RenderSettings().preset())
+    rng = np.random.default_rng(5)
+    errors = {True: [], False: []}
+    while len(errors[False]) < 2000:
+        p = rng.uniform((-1000.0, -1000.0, 1000.0), (1800.0, 1800.0, 2000.0))     # under and beside the box
+        exact = math.exp(-it.cloud_optical_depth(tuple(p), tuple(sun), packed.clouds, None, 0.25, 8 * h))
+        if 0.02 < exact < 0.98 or rng.uniform() < 0.1:          # mostly where the shadow's edge is near
+            for in_cloud in errors:
+                errors[in_cloud].append(it.shadow_lookup(shadow, *p, in_cloud) - exact)
+    air_bias, depth_bias = np.mean(errors[False]), np.mean(errors[True])
+    assert abs(air_bias) < 0.02 and depth_bias < -0.02, (air_bias, depth_bias)

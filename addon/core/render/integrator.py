@@ -160,20 +160,48 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
 
 
 @njit(cache=True, _nrt=False)
-def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float) -> float:
-    """Cloud transmittance towards the sun from the shadow volume: exp(-optical depth), the optical depth
-    interpolated between nodes.  (Interpolating the transmittance itself overstated it at lit faces, where it falls
-    within a few metres: a side-lit cumulus congestus at 60 m nodes came out 4 times too bright in single
-    scattering against exact sun rays and Cycles.)"""
-    return math.exp(-shadow_depth(shadow, x, y, z, 0))
+def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float, in_cloud: bool) -> float:
+    """Cloud transmittance towards the sun from the shadow volume.  For a point in a cloud, exp(-optical depth),
+    the depth interpolated between nodes: at a lit face the transmittance falls within metres, and interpolating it
+    made a side-lit cumulus congestus at 60 m nodes 4 times too bright in single scattering against exact sun rays
+    and Cycles.  For a point in the air (or on the ground), along each of the four columns (sun rays) around it
+    exp(-optical depth) with the depth interpolated along the column, then the four transmittances interpolated
+    across the columns: a beam passing a cloud's edge keeps the mean of its rays' transmittance, and the optical
+    depth's mean darkened the air's shadow edges (the mixed sky's `default` image against exact sun rays: 0.94 %
+    this way, 1.52 % with optical depth everywhere)."""
+    c, fi, fj, fk = _shadow_node(shadow, x, y, z, 0)
+    if c < 0:
+        return 1.0
+    if in_cloud:
+        return math.exp(-max(0.0, interpolate.trilinear(shadow.optical_depth[c], fi, fj, fk)))
+    depth = shadow.optical_depth[c]
+    cascades, nu, nv, nw = shadow.optical_depth.shape
+    i0, i1, ti = interpolate.clamped_cell(fi, nu)
+    j0, j1, tj = interpolate.clamped_cell(fj, nv)
+    k0, k1, tk = interpolate.clamped_cell(fk, nw)
+    t00 = math.exp(-max(0.0, depth[i0, j0, k0] * (1.0 - tk) + depth[i0, j0, k1] * tk))
+    t01 = math.exp(-max(0.0, depth[i0, j1, k0] * (1.0 - tk) + depth[i0, j1, k1] * tk))
+    t10 = math.exp(-max(0.0, depth[i1, j0, k0] * (1.0 - tk) + depth[i1, j0, k1] * tk))
+    t11 = math.exp(-max(0.0, depth[i1, j1, k0] * (1.0 - tk) + depth[i1, j1, k1] * tk))
+    return (t00 * (1.0 - tj) + t01 * tj) * (1.0 - ti) + (t10 * (1.0 - tj) + t11 * tj) * ti
 
 
 @njit(cache=True, _nrt=False)
 def shadow_depth(shadow: ShadowVolume, x: float, y: float, z: float, first: int) -> float:
-    """Cloud optical depth towards the sun from the finest cascade of the shadow volume (from ``first`` on) that
-    holds the point.  A cascade holds the points of its columns short of its sunward end; its columns start from
-    the coarser cascades, so it adds the clouds beyond it.  Points beyond the last cascade, away from the sun, take
-    the full depth of their column; points beside it or on its sun's side see no clouds."""
+    """Cloud optical depth towards the sun from the shadow volume (cascades from ``first`` on), trilinear."""
+    c, fi, fj, fk = _shadow_node(shadow, x, y, z, first)
+    if c < 0:
+        return 0.0
+    return max(0.0, interpolate.trilinear(shadow.optical_depth[c], fi, fj, fk))
+
+
+@njit(inline="always", cache=True)
+def _shadow_node(shadow: ShadowVolume, x: float, y: float, z: float, first: int) -> tuple[int, float, float, float]:
+    """The finest cascade of the shadow volume (from ``first`` on) that holds the point, and the point's fractional
+    node there; cascade -1 where none does.  A cascade holds the points of its columns short of its sunward end;
+    its columns start from the coarser cascades, so it adds the clouds beyond it.  Points beyond the last cascade,
+    away from the sun, take the full depth of their column; points beside it or on its sun's side see no
+    clouds."""
     cascades, nu, nv, nw = shadow.optical_depth.shape
     a = shadow.axes
     pu = x * a[0, 0] + y * a[0, 1] + z * a[0, 2]
@@ -187,8 +215,8 @@ def shadow_depth(shadow: ShadowVolume, x: float, y: float, z: float, first: int)
             continue
         if fk < 0.0 and c < cascades - 1:
             continue            # clouds of a coarser cascade may lie between the point and this one
-        return max(0.0, interpolate.trilinear(shadow.optical_depth[c], fi, fj, fk))
-    return 0.0
+        return c, fi, fj, fk
+    return -1, 0.0, 0.0, 0.0
 
 
 @njit(parallel=True, cache=True, _nrt=False)
@@ -220,17 +248,17 @@ def build_shadow(values: np.ndarray, cascade: int, shadow: ShadowVolume, clouds:
 
 
 @njit(inline="always", cache=True)
-def sun_cloud_transmittance(x: float, y: float, z: float, exact: bool, settings: Settings, lighting: Lighting,
-                            shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> float:
-    """T_cl(p, sun): an exact secondary ray, or the shadow volume (cloud, air and ground samples each have their
-    own setting, ``exact``)."""
+def sun_cloud_transmittance(x: float, y: float, z: float, exact: bool, in_cloud: bool, settings: Settings,
+                            lighting: Lighting, shadow: ShadowVolume, clouds: Clouds, model: Model | None) -> float:
+    """T_cl(p, sun) at a point in a cloud or not: an exact secondary ray, or the shadow volume (cloud, air and
+    ground samples each have their own setting, ``exact``)."""
     if not settings.clouds or clouds.layout.shape[0] == 0:
         return 1.0
     if exact:
         s = lighting.sun_direction
         return math.exp(-cloud_optical_depth((x, y, z), (s[0], s[1], s[2]), clouds, model, settings.shadow_step_voxels,
                                              settings.skip_step))
-    return shadow_lookup(shadow, x, y, z)
+    return shadow_lookup(shadow, x, y, z, in_cloud)
 
 
 @njit(cache=True)
@@ -324,7 +352,8 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     t_cl_sun = 1.0
     if sigma_cl > 0.0 or (settings.atmosphere and settings.full):
         exact = settings.exact_cloud_shadow if sigma_cl > 0.0 else settings.exact_air_shadow
-        t_cl_sun = sun_cloud_transmittance(x, y, z, exact, settings, lighting, shadow, clouds, model)
+        t_cl_sun = sun_cloud_transmittance(x, y, z, exact, sigma_cl > 0.0, settings, lighting, shadow, clouds,
+                                           model)
     air = path.air
     if settings.atmosphere and (not in_clouds or abs(tm - air.at) > AIR_REUSE_M):
         air = _air(x, y, z, tm, lighting)
@@ -493,7 +522,7 @@ def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Medi
         r = math.sqrt(x * x + y * y + zc * zc)
         cos_n = max(0.0, (x * sun[0] + y * sun[1] + zc * sun[2]) / r)
     t_atm_sun = air_sun_transmittance(lighting, x, y, z) if media.settings.atmosphere else (1.0, 1.0, 1.0)
-    t_cl_sun = sun_cloud_transmittance(x, y, z, media.settings.exact_ground_shadow, media.settings, lighting,
+    t_cl_sun = sun_cloud_transmittance(x, y, z, media.settings.exact_ground_shadow, False, media.settings, lighting,
                                        media.shadow, media.clouds, media.model)
     e, a = lighting.sun_irradiance, ground.albedo
     s = ground.sky_irradiance
