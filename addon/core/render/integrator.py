@@ -179,10 +179,13 @@ def shadow_lookup(shadow: ShadowVolume, x: float, y: float, z: float, in_cloud: 
     i0, i1, ti = interpolate.clamped_cell(fi, nu)
     j0, j1, tj = interpolate.clamped_cell(fj, nv)
     k0, k1, tk = interpolate.clamped_cell(fk, nw)
-    t00 = math.exp(-max(0.0, depth[i0, j0, k0] * (1.0 - tk) + depth[i0, j0, k1] * tk))
-    t01 = math.exp(-max(0.0, depth[i0, j1, k0] * (1.0 - tk) + depth[i0, j1, k1] * tk))
-    t10 = math.exp(-max(0.0, depth[i1, j0, k0] * (1.0 - tk) + depth[i1, j0, k1] * tk))
-    t11 = math.exp(-max(0.0, depth[i1, j1, k0] * (1.0 - tk) + depth[i1, j1, k1] * tk))
+    d00 = max(0.0, depth[i0, j0, k0] * (1.0 - tk) + depth[i0, j0, k1] * tk)
+    d01 = max(0.0, depth[i0, j1, k0] * (1.0 - tk) + depth[i0, j1, k1] * tk)
+    d10 = max(0.0, depth[i1, j0, k0] * (1.0 - tk) + depth[i1, j0, k1] * tk)
+    d11 = max(0.0, depth[i1, j1, k0] * (1.0 - tk) + depth[i1, j1, k1] * tk)
+    if d00 == d01 == d10 == d11:            # clear air, or a shadow's inside: one exponential
+        return math.exp(-d00)
+    t00, t01, t10, t11 = math.exp(-d00), math.exp(-d01), math.exp(-d10), math.exp(-d11)
     return (t00 * (1.0 - tj) + t01 * tj) * (1.0 - ti) + (t10 * (1.0 - tj) + t11 * tj) * ti
 
 

@@ -68,6 +68,7 @@ class LightGrid(NamedTuple):
     phase_params: np.ndarray
     phase_cos: np.ndarray
     phase_values: np.ndarray
+    air: bool                   # tally the fluence of cloud light (for the air samples of a render with air)
 
 
 class Field(NamedTuple):
@@ -357,7 +358,7 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             state, u = _uniform(state)
             state, v = _uniform(state)
             dx, dy, dz = _turn(dx, dy, dz, hg_cos(g, u), 2.0 * math.pi * v)
-            cloud_light = True
+            cloud_light = grid.air
         scattered = True
     return state
 
@@ -436,11 +437,12 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
           preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
-          box: tuple[np.ndarray, np.ndarray] | None = None) -> Field:
+          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True) -> Field:
     """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
     detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
     irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
-    Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``."""
+    Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``; ``air`` off leaves out the air's
+    cloud light (a render without air does not read it)."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
     lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
     lo = np.array(lo, float) - cell
@@ -455,9 +457,9 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sigma = np.zeros((nx, ny, nz))
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
-                     np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values)
+                     np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values, air)
     tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
-    air = np.zeros((LANES, *air_dims((nx, ny, nz)), 3), np.float32)
+    air = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)
     flux = np.zeros((LANES, 2))
     # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least

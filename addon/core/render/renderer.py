@@ -318,7 +318,7 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     key = (tuple(map(id, scene.volumes)), model is None, tuple(camera), ground_z,
            *(tuple(np.asarray(a, float)) for a in (lighting.sun_direction, lighting.l_sun_cl, sky_irradiance, albedo)),
            p.kind, tuple(p.params), p.values.tobytes(),
-           tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m")))
+           tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m")), settings.atmosphere)
     # One solve per level of detail, at the level's cells over its rectangle and around it (levels.reach), through
     # all the clouds; one solve over the clouds' box for a sky without levels.
     places = scene.levels or [levels.WHOLE]
@@ -333,7 +333,8 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
                 level_preset = {**preset, "light_photons_m": preset["light_photons_m"] * levels.photons(number)}
             fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
-                                            ph.mean_cosine(p, 20001), level_preset, ground_z, box=box))
+                                            ph.mean_cosine(p, 20001), level_preset, ground_z, box=box,
+                                            air=settings.atmosphere))
         scene.light_cache[key] = fields
     return lighting._replace(**light_solve.stacked(fields, places))
 
