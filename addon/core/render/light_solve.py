@@ -78,7 +78,7 @@ class Field(NamedTuple):
     it, and was absorbed by the ground."""
     values: np.ndarray          # (nx, ny, nz, 3) float32
     ground: np.ndarray          # (nx, ny, 3) float32
-    air: np.ndarray             # (nx, ny, nz, 3) float32
+    air: np.ndarray             # (ax, ay, az, 3) float32 on the air cells (air_dims)
     origin: np.ndarray
     cell: float
     power: dict
