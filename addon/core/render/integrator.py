@@ -321,14 +321,14 @@ def light_field(fields: np.ndarray, cells: int, inside_only: bool, lighting: Lig
     nothing (``inside_only``)."""
     r, g, b = 0.0, 0.0, 0.0
     for f in range(lighting.scattered_dims.shape[0]):
-        w = levels.weight(lighting.scattered_level[f], x, y)
-        if w <= 0.0:
-            continue
         d = lighting.scattered_dims[f]
         nx, ny, nz = (d[0] + cells - 1) // cells, (d[1] + cells - 1) // cells, (d[2] + cells - 1) // cells
         o, cell = lighting.scattered_origin[f], lighting.scattered_cell[f] * cells
         u, v, s = (x - o[0]) / cell, (y - o[1]) / cell, (z - o[2]) / cell
         if inside_only and (u < 0.0 or v < 0.0 or s < 0.0 or u > nx or v > ny or s > nz):
+            continue            # the box test first: most air samples lie outside every box
+        w = levels.weight(lighting.scattered_level[f], x, y)
+        if w <= 0.0:
             continue
         fr, fg, fb = interpolate.trilinear_rgb(fields[f, :nx, :ny, :nz], u - 0.5, v - 0.5, s - 0.5)
         r, g, b = r + w * fr, g + w * fg, b + w * fb

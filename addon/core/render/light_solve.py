@@ -234,10 +234,10 @@ def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float
         p = ph.evaluate(grid.phase_kind, grid.phase_params, grid.phase_cos, grid.phase_values,
                         -(dx * cx + dy * cy + dz * cz) / n) * length
         cv = tally[i, j, k]
-        cv[0] += w0 * p
-        cv[1] += w1 * p
-        cv[2] += w2 * p
-        cv[3] += w0 * length
+        cv[LIGHT] += w0 * p
+        cv[LIGHT + 1] += w1 * p
+        cv[LIGHT + 2] += w2 * p
+        cv[FLUENCE] += w0 * length
 
 
 @njit(inline="always", cache=True)
@@ -459,7 +459,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
                      np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values, air)
     tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
-    air = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
+    air_tally = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)
     flux = np.zeros((LANES, 2))
     # Photons between the sun and the sky in proportion to the power each sends into the box, a quarter at least
@@ -471,22 +471,22 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sky_area = math.pi * float(areas.sum())
     sun_power, sky_power = float(np.mean(l_sun_cl)) * sun_area, float(np.mean(sky_radiance)) * sky_area
     if sun_power + sky_power <= 0.0:
-        return Field(tally[0, ..., :3], ground[0], air[0], lo, cell,
+        return Field(tally[0, ..., LIGHT:FLUENCE], ground[0], air_tally[0], lo, cell,
                      {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
     batches = max(2, int(math.ceil(float(preset["light_photons_m"]) * 1e6 / BATCH)))
     sky_share = 0.0 if sky_power == 0.0 else (1.0 if sun_power == 0.0 else
                                               min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
     sky_batches = int(round(batches * sky_share))
     if batches - sky_batches:
-        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, air, ground,
-                  flux)
+        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, air_tally,
+                  ground, flux)
     if sky_batches:
-        trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, air, ground, flux)
+        trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, air_tally, ground, flux)
     entered = ((l_sun_cl[0] * sun_area if batches - sky_batches else 0.0)
                + (sky_radiance[0] * sky_area if sky_batches else 0.0))
     power = {"entered": float(entered), "left": float(flux[:, 0].sum()), "absorbed": float(flux[:, 1].sum())}
     values = filtered(tally.sum(axis=0)) / np.float32(cell ** 3)
-    air_light = smooth(air.sum(axis=0), 3) / np.float32(4.0 * math.pi * (AIR_CELLS * cell) ** 3)
+    air_light = smooth(air_tally.sum(axis=0), 3) / np.float32(4.0 * math.pi * (AIR_CELLS * cell) ** 3)
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
 
 
