@@ -50,6 +50,18 @@ def test_the_levels_weights_sum_to_one_and_fade_out_beyond_the_last():
     assert np.abs(np.diff(w, axis=1)).max() <= 1.01 * 1.5 * 10.0 / (levels.BLEND * 5000.0 - 200.0)
 
 
+def test_the_levels_light_hands_over_across_a_wider_band_and_sums_to_one():
+    places = levels.light_places([levels.record(lv) for lv in levels.plan(sky_mod.from_dict(SHEET))])
+    r = np.linspace(0.0, 80000.0, 8001)
+    w = np.array([[levels.light_weight(p, x, 0.3 * x) for x in r] for p in places])
+    assert np.allclose(w.sum(axis=0), 1.0, atol=1e-12)      # the last level's light does not fade with its clouds
+    # Level 0's light fades from BLEND inside its 5 km edge to LIGHT_OUT outside it, within its solve's box.
+    assert w[0][r <= 5000.0 * (1.0 - levels.BLEND)].min() == 1.0
+    assert w[0][r >= 5000.0 * (1.0 + levels.LIGHT_OUT)].max() == 0.0
+    assert levels.LIGHT_OUT < levels.REACH
+    assert np.abs(np.diff(w, axis=1)).max() <= 1.01 * 1.5 * 10.0 / ((levels.BLEND + levels.LIGHT_OUT) * 5000.0)
+
+
 def test_the_completed_worley_mean_is_its_measured_value():
     p = np.random.default_rng(1).uniform(-300.0, 300.0, (1_000_000, 3))
     assert noise.completed_worley_points(p).mean() == pytest.approx(noise.COMPLETED_WORLEY_MEAN, abs=2e-3)

@@ -109,6 +109,21 @@ def test_jendersie_deon_fit_is_normalised_for_every_diameter(diameter):
     assert ph.sphere_integral(ph.Phase("jendersie_deon", diameter_um=diameter)) == pytest.approx(1.0, abs=1e-4)
 
 
+def test_a_blurred_phase_function_is_its_mean_over_a_cone():
+    droplets, radius = ph.Phase(), math.radians(10.0)
+    cos, values = ph.blurred(droplets.kind, droplets.params, droplets.cos_table, droplets.values, radius)
+    assert 2 * math.pi * np.trapz(values, cos) == pytest.approx(1.0, abs=1e-3)
+    # A cone's directions have mean cosine (1 + cos r) / 2 about its axis: the mean cosine shrinks by as much.
+    g = 2 * math.pi * np.trapz(values * cos, cos)
+    assert g == pytest.approx(ph.mean_cosine(droplets) * (1 + math.cos(radius)) / 2, abs=1e-3)
+    # Forward: the mean over the cap of the cone, integrated here on a grid dense at the peak.
+    mu = np.r_[1.0 - np.geomspace(1.0 - math.cos(radius), 1e-12, 100001), 1.0]
+    assert values[-1] == pytest.approx(np.trapz(droplets(mu), mu) / (1 - math.cos(radius)), rel=2e-3)
+    assert values.max() < 0.01 * droplets(np.array(1.0))            # the diffraction peak is gone
+    iso = ph.Phase("isotropic")
+    assert np.allclose(ph.blurred(iso.kind, iso.params, iso.cos_table, iso.values, radius)[1], 1 / (4 * math.pi))
+
+
 def test_bad_phase_parameters_are_rejected():
     with pytest.raises(ValueError, match="diameter"):
         ph.Phase("jendersie_deon", diameter_um=200.0)

@@ -24,23 +24,44 @@ def small_slab(tau, voxel=50.0):
     return bench.slab(tau, voxel=voxel, horizontal=500.0)
 
 
-def solve(volume, albedo, sun=(0.0, 0.5, 0.866), sky=(0.0, 0.0, 0.0), preset=PRESET):
+def solve(volume, albedo, sun=(0.0, 0.5, 0.866), sky=(0.0, 0.0, 0.0), preset=PRESET, periodic=False, box=None,
+          camera=(0.0, 0.0, 3300.0)):
     packed = V.pack([volume])
     phase = records.Phase(HG.kind, HG.params, HG.cos_table, HG.values)
-    return LS.solve(packed.clouds, None, packed.min_voxel, np.array([0.0, 0.0, 3300.0]), np.array(sun),
-                    np.ones(3), np.array(sky, float), np.full(3, albedo), phase, 0.85, preset)
+    return LS.solve(packed.clouds, None, packed.min_voxel, np.array(camera), np.array(sun),
+                    np.ones(3), np.array(sky, float), np.full(3, albedo), phase, 0.85, preset, periodic=periodic,
+                    box=box)
 
 
+@pytest.mark.parametrize("periodic", [False, True])
 @pytest.mark.parametrize("tau", [4.0, 64.0])
-def test_the_light_solve_conserves_energy(tau):
+def test_the_light_solve_conserves_energy(tau, periodic):
     # Non-absorbing clouds over a black ground: what enters the box leaves it or is absorbed by the ground.
-    field = solve(small_slab(tau), albedo=0.0)
+    field = solve(small_slab(tau), albedo=0.0, periodic=periodic)
     p = field.power
     assert p["left"] + p["absorbed"] == pytest.approx(p["entered"], rel=0.02)
     # A white ground absorbs nothing: everything leaves (Russian roulette keeps it right on average).
-    white = solve(small_slab(tau), albedo=1.0).power
+    white = solve(small_slab(tau), albedo=1.0, periodic=periodic).power
     assert white["absorbed"] == 0.0
     assert white["left"] == pytest.approx(white["entered"], rel=0.02)
+
+
+def test_a_periodic_light_solve_lights_a_slab_as_an_endless_one():
+    """A level's solve is periodic (its clouds go on beyond its box): light enters by the top alone, what leaves
+    a side comes back by the other.  Over a box in the middle of a wide slab, the slab's middle layer is then lit
+    alike up to the box's sides; without it the box's sides are dark (the light leaving them does not come back,
+    and what enters them is the light of the box's sky, not of the slab beyond)."""
+    profiles = {}
+    box = (np.array([-2000.0, -2000.0, 1900.0]), np.array([2000.0, 2000.0, 3100.0]))
+    for periodic in (False, True):
+        # Seen from far above: every cell sees the camera in the same direction.
+        field = solve(small_slab(16.0), albedo=0.0, periodic=periodic, box=box, camera=(0.0, 0.0, 1e7))
+        z = field.origin[2] + (np.arange(field.values.shape[2]) + 0.5) * field.cell
+        profile = field.values[:, :, (z > 2400.0) & (z < 2600.0), 0].mean(axis=(0, 2))     # along y
+        n = len(profile)
+        profiles[periodic] = profile / profile[n // 4:3 * n // 4].mean()
+    assert 0.85 < profiles[True].min() and profiles[True].max() < 1.15, profiles[True]
+    assert profiles[False].min() < 0.6, profiles[False]
 
 
 def test_the_light_solve_is_finite_non_negative_and_grows_with_the_ground_albedo():
@@ -71,6 +92,31 @@ def test_the_filter_keeps_a_lit_face_and_smooths_the_phase_functions_noise():
     raw = noisy[2:10, 1:-1, 1:-1, 0] / tally[2:10, 1:-1, 1:-1, 3]
     assert ratio.std() < 0.5 * raw.std()
     assert ratio.mean() == pytest.approx(raw.mean(), rel=0.1)
+
+
+def test_the_droplets_diffraction_peak_does_not_make_the_light_solve_noisy(monkeypatch):
+    """A uniform slab's light cells hold the same light (but for depth); with the droplets' phase function itself,
+    the few photons heading within a degree of the camera made cells 4-27 times their layer's mean (a spread of
+    44-295 %); blurred over VIEW_BLUR_DEG their spread is 17-29 % and no light is lost."""
+    droplets = ph.Phase()
+    packed = V.pack([small_slab(16.0)])
+    phase = records.Phase(droplets.kind, droplets.params, droplets.cos_table, droplets.values)
+    layers = {}
+    # Unblurred: the phase function itself, on a table fine enough for its peak (0.1 deg at 0 deg).
+    for blur, table in ((0.0, 1_000_001), (LS.VIEW_BLUR_DEG, LS.VIEW_TABLE)):
+        monkeypatch.setattr(LS, "VIEW_BLUR_DEG", blur)
+        monkeypatch.setattr(LS, "VIEW_TABLE", table)
+        field = LS.solve(packed.clouds, None, packed.min_voxel, np.array([0.0, 0.0, 3300.0]),
+                         np.array((0.0, 0.5, 0.866)), np.ones(3), np.zeros(3), np.zeros(3), phase,
+                         ph.mean_cosine(droplets), PRESET)
+        z = field.origin[2] + (np.arange(field.values.shape[2]) + 0.5) * field.cell
+        n = field.values.shape[0]
+        layers[blur] = field.values[n // 4:3 * n // 4, n // 4:3 * n // 4, (z > 2050.0) & (z < 2950.0), 0]
+    blurred, exact = layers[LS.VIEW_BLUR_DEG], layers[0.0]
+    spread = blurred.std(axis=(0, 1)) / blurred.mean(axis=(0, 1))
+    assert (spread < 0.35).all(), spread
+    assert (exact.std(axis=(0, 1)) / exact.mean(axis=(0, 1)) > 2.0 * spread).all()
+    assert blurred.sum() == pytest.approx(exact.sum(), rel=0.15)
 
 
 def test_the_ground_under_a_thick_deck_is_lit_by_the_light_through_it():

@@ -37,6 +37,10 @@ DETAIL = 0.5            # a coarse level leaves out noise features under this fr
 MAX_LEVELS = 12
 REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
 PHOTONS = 0.5           # from level 2 on, each level's light solve traces this fraction of the inner level's photons
+# A level's light (its light solve's field) hands over to the next level's across a band from BLEND inside its
+# edge to LIGHT_OUT of its half-width outside it (inside its solve's box: LIGHT_OUT < REACH), wider than the
+# clouds' band: the two fields differ by their cells, and across the clouds' band alone that made a 4-6 % step.
+LIGHT_OUT = 0.25
 
 
 class Level(NamedTuple):
@@ -187,6 +191,32 @@ def weight(r: np.ndarray, x: float, y: float) -> float:
         band = r[FADE_OUT] * 0.5 * min(r[X1] - r[X0], r[Y1] - r[Y0])
         w *= 1.0 - _ramp(_outside(x, y, r[X0], r[X1], r[Y0], r[Y1]), -band, -2.0 * r[VOXEL])
     return w
+
+
+@njit(cache=True, _nrt=False)
+def light_weight(r: np.ndarray, x: float, y: float) -> float:
+    """The weight of a level's light at (x, y) (LIGHT_OUT); the light of the levels ``light_places`` gives
+    sums to 1 over the last level's rectangle."""
+    w = 1.0
+    if r[HAS_INNER] > 0.0:
+        half = 0.5 * min(r[INNER_X1] - r[INNER_X0], r[INNER_Y1] - r[INNER_Y0])
+        w *= _ramp(_outside(x, y, r[INNER_X0], r[INNER_X1], r[INNER_Y0], r[INNER_Y1]), -BLEND * half,
+                   LIGHT_OUT * half)
+    if r[FADE_OUT] > 0.0:
+        half = 0.5 * min(r[X1] - r[X0], r[Y1] - r[Y0])
+        w *= 1.0 - _ramp(_outside(x, y, r[X0], r[X1], r[Y0], r[Y1]), -BLEND * half, LIGHT_OUT * half)
+    return w
+
+
+def light_places(places: list[np.ndarray]) -> list[np.ndarray]:
+    """The levels' records as their light's weights read them (light_weight): the last level's light does not
+    fade where its clouds do (no level takes over from it)."""
+    if len(places) < 2:
+        return list(places)
+    widest = int(np.argmax([r[X1] - r[X0] for r in places]))
+    out = [np.array(r, float) for r in places]
+    out[widest][FADE_OUT] = 0.0
+    return out
 
 
 @njit(cache=True)

@@ -303,7 +303,7 @@ def j_cl_source(c: int, ray: Ray, sigma_cl: float, diffuse: tuple[float, float, 
 @njit(inline="always", cache=True)
 def scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[float, float, float]:
     """The light solve's scattered light towards the camera at p, per unit sigma (RGB), trilinear between the
-    coarse cells' centres (light_solve.py), each level's field weighted as its clouds."""
+    coarse cells' centres (light_solve.py), each level's field by levels.light_weight."""
     return light_field(lighting.scattered, 1, False, lighting, x, y, z)
 
 
@@ -317,8 +317,8 @@ def air_scattered_in(lighting: Lighting, x: float, y: float, z: float) -> tuple[
 def light_field(fields: np.ndarray, cells: int, inside_only: bool, lighting: Lighting, x: float, y: float,
                 z: float) -> tuple[float, float, float]:
     """One of the light solve's fields (F, nx, ny, nz, 3), in cubes of ``cells``^3 of its cells, at p: trilinear
-    between their centres, each level's field weighted as its clouds; beyond a field's box its edge value, or
-    nothing (``inside_only``)."""
+    between their centres, each level's field weighted by levels.light_weight; beyond a field's box its edge
+    value, or nothing (``inside_only``)."""
     r, g, b = 0.0, 0.0, 0.0
     for f in range(lighting.scattered_dims.shape[0]):
         d = lighting.scattered_dims[f]
@@ -327,7 +327,7 @@ def light_field(fields: np.ndarray, cells: int, inside_only: bool, lighting: Lig
         u, v, s = (x - o[0]) / cell, (y - o[1]) / cell, (z - o[2]) / cell
         if inside_only and (u < 0.0 or v < 0.0 or s < 0.0 or u > nx or v > ny or s > nz):
             continue            # the box test first: most air samples lie outside every box
-        w = levels.weight(lighting.scattered_level[f], x, y)
+        w = levels.light_weight(lighting.scattered_level[f], x, y)
         if w <= 0.0:
             continue
         fr, fg, fb = interpolate.trilinear_rgb(fields[f, :nx, :ny, :nz], u - 0.5, v - 0.5, s - 0.5)
@@ -538,12 +538,12 @@ def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Medi
 @njit(cache=True, _nrt=False)
 def ground_scattered(lighting: Lighting, x: float, y: float, clear: np.ndarray) -> tuple[float, float, float]:
     """The ground's diffuse irradiance in the multiple-scattering model: the light solve's (sky light and light
-    scattered by the clouds) over each level's grid, weighted as the level's clouds, the clear sky's ``clear``
+    scattered by the clouds) over each level's grid, weighted by levels.light_weight, the clear sky's ``clear``
     beyond the grids and for the rest of the weight."""
     r, g, b = 0.0, 0.0, 0.0
     rest = 1.0
     for f in range(lighting.scattered_dims.shape[0]):
-        w = levels.weight(lighting.scattered_level[f], x, y)
+        w = levels.light_weight(lighting.scattered_level[f], x, y)
         if w <= 0.0:
             continue
         rest -= w

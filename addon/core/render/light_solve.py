@@ -8,11 +8,13 @@ Each straight piece of a photon's path, of power w, length l and direction w_in,
 
     J(cell) += w l P_cl(w_in . w_cam) / V_cell,   w_cam the direction from the cell's centre to the camera,
 
-so J is the light the cell's scattered field sends towards the camera per unit sigma, with the exact phase
-function (a few stored moments of the field cannot hold a cloud's forward peak: a two-moment reading was 65-230 %
-too bright on slabs).  A camera sample with scattering coefficient sigma adds sigma J (trilinear between cell
-centres) to the source of equation 5, in place of the paper's mu A.  The photons of the sun count once scattered
-(their unscattered light is the camera's exact single scattering); those of the sky always.  The ground's tally is
+so J is the light the cell's scattered field sends towards the camera per unit sigma, with the phase function
+itself (a few stored moments of the field cannot hold a cloud's forward peak: a two-moment reading was 65-230 %
+too bright on slabs), averaged over a cone of VIEW_BLUR_DEG about w_cam (phase.blurred) so that the diffraction
+peak of the droplets does not turn a few photons into blotches.  A camera sample with scattering coefficient
+sigma adds sigma J (trilinear between cell centres) to the source of equation 5, in place of the paper's mu A.
+The photons of the sun count once scattered (their unscattered light is the camera's exact single scattering);
+those of the sky always.  The ground's tally is
 its scattered and sky irradiance.  The air is lit by what the clouds scattered: photons that have scattered in a
 cloud add their path to a third tally, the fluence of cloud light on cubes of AIR_CELLS^3 cells, read by the
 camera rays' air samples as an isotropic radiance (the light under a deck, the glow above one).  Transport is
@@ -46,6 +48,13 @@ MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are cap
 # and it goes on in the similar medium of the diffusion regime: sigma (1 - g), isotropic, which has the same
 # transport mean free path at a (1 - g)-th of the collisions (van de Hulst's similarity relation).
 SIMILARITY_ORDER = 30
+# The tally weighs a photon's path by the cloud's phase function averaged over a cone of this radius about the
+# direction to the camera (degrees), which blurs the scattered light's directions by as much.  A droplet's
+# diffraction peak sends 43 % of its light within 2 deg (34 000 times the isotropic value at 0 deg); weighed by
+# it exactly, the rare paths heading within a degree of the camera made blotches over the mixed sky (README,
+# "Light solve noise").
+VIEW_BLUR_DEG = 10.0
+VIEW_TABLE = 4097       # its table's entries: within 0.1 % of it (weighted by its values), 2 % at most
 # A tally cell's channels: the light towards the camera (RGB), then the fluence (red).
 LIGHT, FLUENCE, CHANNELS = 0, 3, 4
 # The fluence of cloud light (the air's light) is smooth over many cells: it is tallied in cubes of AIR_CELLS^3
@@ -64,11 +73,12 @@ class LightGrid(NamedTuple):
     albedo: np.ndarray          # (3,) the ground's
     g: float                    # mean cosine of the photons' Henyey-Greenstein scattering
     camera: np.ndarray          # (3,) where the field is seen from
-    phase_kind: int             # the cloud phase function (records.Phase) for the light towards the camera
-    phase_params: np.ndarray
-    phase_cos: np.ndarray
-    phase_values: np.ndarray
+    view_phase: np.ndarray      # (VIEW_TABLE,) the phase function the light towards the camera is weighed by
+                                # (_view_phase), at cos theta spaced evenly over [-1, 1]
     air: bool                   # tally the fluence of cloud light (for the air samples of a render with air)
+    # Photons leaving through a side come back through the opposite one: a level of detail's box, whose clouds
+    # go on beyond it (light then enters through the top alone, and no side lets in light no cloud has shadowed).
+    periodic: bool
 
 
 class Field(NamedTuple):
@@ -202,15 +212,26 @@ def _entry(grid: LightGrid, dx: float, dy: float, dz: float, face: int, u: float
 
 @njit(inline="always", cache=True)
 def _box_exit(grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float,
-              dz: float) -> tuple[float, bool]:
-    """Distance from a point inside the box to its boundary along d, and whether that is the ground."""
+              dz: float) -> tuple[float, int]:
+    """Distance from a point inside the box to its boundary along d, and the face: X_SIDE, Y_SIDE, TOP, GROUND."""
     nx, ny, nz = grid.sigma.shape
     o, cell = grid.origin, grid.cell
     tx = ((o[0] + nx * cell - x) / dx if dx > 0.0 else (o[0] - x) / dx) if dx != 0.0 else math.inf
     ty = ((o[1] + ny * cell - y) / dy if dy > 0.0 else (o[1] - y) / dy) if dy != 0.0 else math.inf
     tz = ((o[2] + nz * cell - z) / dz if dz > 0.0 else (o[2] - z) / dz) if dz != 0.0 else math.inf
     t = max(0.0, min(tx, ty, tz))
-    return t, tz <= tx and tz <= ty and dz < 0.0
+    if tz <= tx and tz <= ty:
+        return t, GROUND if dz < 0.0 else TOP
+    return t, X_SIDE if tx <= ty else Y_SIDE
+
+
+@njit(inline="always", cache=True)
+def _wrap(grid: LightGrid, x: float, y: float, side: int, forward: bool) -> tuple[float, float]:
+    """A point on a side of a periodic box moved to the opposite side (``forward``: it left along +x or +y)."""
+    nx, ny, _ = grid.sigma.shape
+    if side == X_SIDE:
+        return x - nx * grid.cell if forward else x + nx * grid.cell, y
+    return x, y - ny * grid.cell if forward else y + ny * grid.cell
 
 
 @njit(inline="always", cache=True)
@@ -231,13 +252,21 @@ def _tally(grid: LightGrid, tally: np.ndarray, i: int, j: int, k: int, dx: float
     cz = o[2] + (k + 0.5) * cell - grid.camera[2]
     n = math.sqrt(cx * cx + cy * cy + cz * cz)
     if n > 0.0:         # the scattering angle's cosine: w_in . w_cam, w_cam = -c / |c|
-        p = ph.evaluate(grid.phase_kind, grid.phase_params, grid.phase_cos, grid.phase_values,
-                        -(dx * cx + dy * cy + dz * cz) / n) * length
+        p = _view(grid.view_phase, -(dx * cx + dy * cy + dz * cz) / n) * length
         cv = tally[i, j, k]
         cv[LIGHT] += w0 * p
         cv[LIGHT + 1] += w1 * p
         cv[LIGHT + 2] += w2 * p
         cv[FLUENCE] += w0 * length
+
+
+@njit(inline="always", cache=True)
+def _view(table: np.ndarray, cos_theta: float) -> float:
+    """The view phase function at cos_theta, linear between its evenly spaced entries."""
+    f = (cos_theta + 1.0) * 0.5 * (table.shape[0] - 1)
+    i = min(max(int(f), 0), table.shape[0] - 2)
+    t = min(max(f - i, 0.0), 1.0)
+    return table[i] * (1.0 - t) + table[i + 1] * t
 
 
 @njit(inline="always", cache=True)
@@ -264,6 +293,8 @@ def _tally_flight(grid: LightGrid, air: np.ndarray, x: float, y: float, z: float
 
 
 COLLIDED, GROUND, LEFT = 1, 2, 3
+X_SIDE, Y_SIDE, TOP = 4, 5, 6           # the faces a photon leaves by (GROUND: the bottom)
+MAX_WRAPS = 8                           # a photon crossing a periodic box this often leaves it (clear air)
 
 
 @njit(cache=True, _nrt=False)
@@ -281,6 +312,7 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
     start = max(w0, w1, w2)
     g, scale = grid.g, 1.0
     cloud_light = False
+    wraps = 0
     for order in range(MAX_EVENTS):
         if order == SIMILARITY_ORDER:
             g, scale = 0.0, 1.0 - grid.g
@@ -292,15 +324,18 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             empty = grid.empty[i, j, k]
             if empty >= 2:                      # no cloud within empty - 1 cells
                 jump = (empty - 1) * cell
-                t_exit, to_ground = _box_exit(grid, x, y, z, dx, dy, dz)
+                t_exit, face = _box_exit(grid, x, y, z, dx, dy, dz)
                 flight = min(jump, t_exit)
                 if cloud_light:
                     _tally_flight(grid, air, x, y, z, dx, dy, dz, w0, w1, w2, flight)
                 x, y, z = x + flight * dx, y + flight * dy, z + flight * dz
                 if t_exit <= jump:
-                    event = GROUND if to_ground else LEFT
-                else:
-                    i, j, k = _cell_of(grid, x, y, z)
+                    if face == GROUND or face == TOP or not grid.periodic or wraps >= MAX_WRAPS:
+                        event = GROUND if face == GROUND else LEFT
+                        continue
+                    x, y = _wrap(grid, x, y, face, (dx if face == X_SIDE else dy) > 0.0)
+                    wraps += 1
+                i, j, k = _cell_of(grid, x, y, z)
                 continue
             tx = ((i + (1 if dx > 0.0 else 0)) * cell + ox - x) / dx if dx != 0.0 else math.inf
             ty = ((j + (1 if dy > 0.0 else 0)) * cell + oy - y) / dy if dy != 0.0 else math.inf
@@ -321,11 +356,19 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             if tx <= ty and tx <= tz:
                 i += 1 if dx > 0.0 else -1
                 if i < 0 or i >= nx:
-                    event = LEFT
+                    if not grid.periodic or wraps >= MAX_WRAPS:
+                        event = LEFT
+                    else:
+                        x, y = _wrap(grid, x, y, X_SIDE, dx > 0.0)
+                        i, wraps = i % nx, wraps + 1
             elif ty <= tz:
                 j += 1 if dy > 0.0 else -1
                 if j < 0 or j >= ny:
-                    event = LEFT
+                    if not grid.periodic or wraps >= MAX_WRAPS:
+                        event = LEFT
+                    else:
+                        x, y = _wrap(grid, x, y, Y_SIDE, dy > 0.0)
+                        j, wraps = j % ny, wraps + 1
             else:
                 k += 1 if dz > 0.0 else -1
                 if k >= nz:
@@ -365,9 +408,11 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
 
 @njit(cache=True)
 def _box_areas(grid: LightGrid) -> tuple[float, float, float]:
-    """The areas of the box's faces across x, y and z."""
+    """The areas of the box's faces across x, y and z that light enters by (a periodic box: its top alone)."""
     nx, ny, nz = grid.sigma.shape
     c2 = grid.cell * grid.cell
+    if grid.periodic:
+        return 0.0, 0.0, nx * ny * c2
     return ny * nz * c2, nx * nz * c2, nx * ny * c2
 
 
@@ -437,12 +482,12 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
           preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
-          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True) -> Field:
+          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True, periodic: bool = False) -> Field:
     """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
     detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
     irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
     Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``; ``air`` off leaves out the air's
-    cloud light (a render without air does not read it)."""
+    cloud light (a render without air does not read it); ``periodic``: LightGrid.periodic."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
     lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
     lo = np.array(lo, float) - cell
@@ -457,7 +502,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sigma = np.zeros((nx, ny, nz))
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
-                     np.asarray(camera, float), phase.kind, phase.params, phase.cos_table, phase.values, air)
+                     np.asarray(camera, float), _view_phase(phase), air, periodic)
     tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
     air_tally = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)
@@ -488,6 +533,22 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     values = filtered(tally.sum(axis=0)) / np.float32(cell ** 3)
     air_light = smooth(air_tally.sum(axis=0), 3) / np.float32(4.0 * math.pi * (AIR_CELLS * cell) ** 3)
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
+
+
+def _view_phase(phase: Phase) -> np.ndarray:
+    """The phase function the tally weighs a path's light towards the camera by: the cloud's, blurred over
+    VIEW_BLUR_DEG (phase.blurred), on VIEW_TABLE values of cos theta (the blur leaves nothing finer); cached for
+    the frames of an animation."""
+    key = (phase.kind, phase.params.tobytes(), phase.cos_table.tobytes(), phase.values.tobytes(), VIEW_BLUR_DEG)
+    if key not in _VIEW_PHASES:
+        _VIEW_PHASES.clear()
+        cos_theta, values = ph.blurred(phase.kind, phase.params, phase.cos_table, phase.values,
+                                       math.radians(VIEW_BLUR_DEG))
+        _VIEW_PHASES[key] = np.interp(np.linspace(-1.0, 1.0, VIEW_TABLE), cos_theta, values)
+    return _VIEW_PHASES[key]
+
+
+_VIEW_PHASES: dict = {}
 
 
 def filtered(tally: np.ndarray) -> np.ndarray:

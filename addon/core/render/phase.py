@@ -191,3 +191,45 @@ def mie_table(r_eff_um: float = 10.0, v_eff: float = 0.1, wavelength_um: float =
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, cos=cos_sorted, values=values)
     return cos_sorted, values
+
+
+# ------------------------------------------------------------------ the light solve's view of the field
+
+def blurred(phase_kind: int, params: np.ndarray, cos_table: np.ndarray, values: np.ndarray,
+            radius: float, n_theta: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """The phase function averaged over a cone of angular ``radius`` (radians) about each direction, as a table
+    (cos_theta ascending, 1/sr), still normalised: blurring the phase function blurs the radiance it is applied
+    to by as much (the two convolutions are one)."""
+    t = np.linspace(0.0, 1.0, n_theta)
+    theta = np.pi * t * t                       # dense near the forward peak
+    nodes, weights = np.polynomial.legendre.leggauss(48)
+    out = np.zeros(n_theta)
+    _cone_mean(phase_kind, params, cos_table, values, theta, radius, nodes, weights, out)
+    cos_theta = np.cos(theta)[::-1].copy()
+    out = out[::-1].copy()
+    return cos_theta, out / (2.0 * math.pi * np.trapz(out, cos_theta))
+
+
+@njit(cache=True)
+def _cone_mean(kind: int, prm: np.ndarray, cos_table: np.ndarray, values: np.ndarray, theta: np.ndarray,
+               radius: float, nodes: np.ndarray, weights: np.ndarray, out: np.ndarray) -> None:
+    """out[i]: the mean of the phase function over the cone of ``radius`` about the direction theta[i] from the
+    pole: Gauss-Legendre over the angle from the cone's axis (the forward peak, narrower than the cone, gets many
+    nodes), weighted by its sine, and the midpoint rule over the azimuth."""
+    azimuths = 96
+    solid = 1.0 - math.cos(radius)
+    for i in range(theta.shape[0]):
+        ct, st = math.cos(theta[i]), math.sin(theta[i])
+        if solid <= 0.0:                # no cone: the phase function itself
+            out[i] = evaluate(kind, prm, cos_table, values, ct)
+            continue
+        total = 0.0
+        for a in range(nodes.shape[0]):
+            r = 0.5 * radius * (nodes[a] + 1.0)
+            cr, sr = math.cos(r), math.sin(r)
+            ring = 0.0
+            for b in range(azimuths):
+                phi = math.pi * (b + 0.5) / azimuths       # the cone is symmetric about theta's plane
+                ring += evaluate(kind, prm, cos_table, values, ct * cr + st * sr * math.cos(phi))
+            total += 0.5 * radius * weights[a] * sr * ring / azimuths
+        out[i] = total / solid

@@ -45,8 +45,8 @@ class Lighting(NamedTuple):
     air_transmittance: np.ndarray   # (heights, angles, 3) sun transmittance of the air, T_atm(p, sun)
     # The light solve (multiple scattering, light_solve.py), one field per level of detail (levels.py; one for a
     # sky without levels): field f's cell (i, j, k) spans scattered_origin[f] + (i, j, k) * scattered_cell[f],
-    # over scattered_dims[f] cells of the padded arrays, and the ground under it; the fields are weighted as
-    # their levels' clouds (levels.weight of scattered_level[f]).
+    # over scattered_dims[f] cells of the padded arrays, and the ground under it; the fields are weighted by
+    # levels.light_weight of scattered_level[f] (levels.light_places).
     scattered: np.ndarray       # (F, nx, ny, nz, 3) float32: scattered light towards the camera per unit sigma
     scattered_ground: np.ndarray    # (F, nx, ny, 3) float32: the ground's scattered and sky irradiance
     scattered_air: np.ndarray   # (F, ax, ay, az, 3) float32: mean radiance of the light the clouds scattered, in
