@@ -24,44 +24,23 @@ def small_slab(tau, voxel=50.0):
     return bench.slab(tau, voxel=voxel, horizontal=500.0)
 
 
-def solve(volume, albedo, sun=(0.0, 0.5, 0.866), sky=(0.0, 0.0, 0.0), preset=PRESET, periodic=False, box=None,
-          camera=(0.0, 0.0, 3300.0)):
+def solve(volume, albedo, sun=(0.0, 0.5, 0.866), sky=(0.0, 0.0, 0.0), preset=PRESET):
     packed = V.pack([volume])
     phase = records.Phase(HG.kind, HG.params, HG.cos_table, HG.values)
-    return LS.solve(packed.clouds, None, packed.min_voxel, np.array(camera), np.array(sun),
-                    np.ones(3), np.array(sky, float), np.full(3, albedo), phase, 0.85, preset, periodic=periodic,
-                    box=box)
+    return LS.solve(packed.clouds, None, packed.min_voxel, np.array([0.0, 0.0, 3300.0]), np.array(sun),
+                    np.ones(3), np.array(sky, float), np.full(3, albedo), phase, 0.85, preset)
 
 
-@pytest.mark.parametrize("periodic", [False, True])
 @pytest.mark.parametrize("tau", [4.0, 64.0])
-def test_the_light_solve_conserves_energy(tau, periodic):
+def test_the_light_solve_conserves_energy(tau):
     # Non-absorbing clouds over a black ground: what enters the box leaves it or is absorbed by the ground.
-    field = solve(small_slab(tau), albedo=0.0, periodic=periodic)
+    field = solve(small_slab(tau), albedo=0.0)
     p = field.power
     assert p["left"] + p["absorbed"] == pytest.approx(p["entered"], rel=0.02)
     # A white ground absorbs nothing: everything leaves (Russian roulette keeps it right on average).
-    white = solve(small_slab(tau), albedo=1.0, periodic=periodic).power
+    white = solve(small_slab(tau), albedo=1.0).power
     assert white["absorbed"] == 0.0
     assert white["left"] == pytest.approx(white["entered"], rel=0.02)
-
-
-def test_a_periodic_light_solve_lights_a_slab_as_an_endless_one():
-    """A level's solve is periodic (its clouds go on beyond its box): light enters by the top alone, what leaves
-    a side comes back by the other.  Over a box in the middle of a wide slab, the slab's middle layer is then lit
-    alike up to the box's sides; without it the box's sides are dark (the light leaving them does not come back,
-    and what enters them is the light of the box's sky, not of the slab beyond)."""
-    profiles = {}
-    box = (np.array([-2000.0, -2000.0, 1900.0]), np.array([2000.0, 2000.0, 3100.0]))
-    for periodic in (False, True):
-        # Seen from far above: every cell sees the camera in the same direction.
-        field = solve(small_slab(16.0), albedo=0.0, periodic=periodic, box=box, camera=(0.0, 0.0, 1e7))
-        z = field.origin[2] + (np.arange(field.values.shape[2]) + 0.5) * field.cell
-        profile = field.values[:, :, (z > 2400.0) & (z < 2600.0), 0].mean(axis=(0, 2))     # along y
-        n = len(profile)
-        profiles[periodic] = profile / profile[n // 4:3 * n // 4].mean()
-    assert 0.85 < profiles[True].min() and profiles[True].max() < 1.15, profiles[True]
-    assert profiles[False].min() < 0.6, profiles[False]
 
 
 def test_the_light_solve_is_finite_non_negative_and_grows_with_the_ground_albedo():

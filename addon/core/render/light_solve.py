@@ -76,9 +76,6 @@ class LightGrid(NamedTuple):
     view_phase: np.ndarray      # (VIEW_TABLE,) the phase function the light towards the camera is weighed by
                                 # (_view_phase), at cos theta spaced evenly over [-1, 1]
     air: bool                   # tally the fluence of cloud light (for the air samples of a render with air)
-    # Photons leaving through a side come back through the opposite one: a level of detail's box, whose clouds
-    # go on beyond it (light then enters through the top alone, and no side lets in light no cloud has shadowed).
-    periodic: bool
 
 
 class Field(NamedTuple):
@@ -212,26 +209,15 @@ def _entry(grid: LightGrid, dx: float, dy: float, dz: float, face: int, u: float
 
 @njit(inline="always", cache=True)
 def _box_exit(grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float,
-              dz: float) -> tuple[float, int]:
-    """Distance from a point inside the box to its boundary along d, and the face: X_SIDE, Y_SIDE, TOP, GROUND."""
+              dz: float) -> tuple[float, bool]:
+    """Distance from a point inside the box to its boundary along d, and whether that is the ground."""
     nx, ny, nz = grid.sigma.shape
     o, cell = grid.origin, grid.cell
     tx = ((o[0] + nx * cell - x) / dx if dx > 0.0 else (o[0] - x) / dx) if dx != 0.0 else math.inf
     ty = ((o[1] + ny * cell - y) / dy if dy > 0.0 else (o[1] - y) / dy) if dy != 0.0 else math.inf
     tz = ((o[2] + nz * cell - z) / dz if dz > 0.0 else (o[2] - z) / dz) if dz != 0.0 else math.inf
     t = max(0.0, min(tx, ty, tz))
-    if tz <= tx and tz <= ty:
-        return t, GROUND if dz < 0.0 else TOP
-    return t, X_SIDE if tx <= ty else Y_SIDE
-
-
-@njit(inline="always", cache=True)
-def _wrap(grid: LightGrid, x: float, y: float, side: int, forward: bool) -> tuple[float, float]:
-    """A point on a side of a periodic box moved to the opposite side (``forward``: it left along +x or +y)."""
-    nx, ny, _ = grid.sigma.shape
-    if side == X_SIDE:
-        return x - nx * grid.cell if forward else x + nx * grid.cell, y
-    return x, y - ny * grid.cell if forward else y + ny * grid.cell
+    return t, tz <= tx and tz <= ty and dz < 0.0
 
 
 @njit(inline="always", cache=True)
@@ -293,8 +279,6 @@ def _tally_flight(grid: LightGrid, air: np.ndarray, x: float, y: float, z: float
 
 
 COLLIDED, GROUND, LEFT = 1, 2, 3
-X_SIDE, Y_SIDE, TOP = 4, 5, 6           # the faces a photon leaves by (GROUND: the bottom)
-MAX_WRAPS = 8                           # a photon crossing a periodic box this often leaves it (clear air)
 
 
 @njit(cache=True, _nrt=False)
@@ -312,7 +296,6 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
     start = max(w0, w1, w2)
     g, scale = grid.g, 1.0
     cloud_light = False
-    wraps = 0
     for order in range(MAX_EVENTS):
         if order == SIMILARITY_ORDER:
             g, scale = 0.0, 1.0 - grid.g
@@ -324,18 +307,15 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             empty = grid.empty[i, j, k]
             if empty >= 2:                      # no cloud within empty - 1 cells
                 jump = (empty - 1) * cell
-                t_exit, face = _box_exit(grid, x, y, z, dx, dy, dz)
+                t_exit, to_ground = _box_exit(grid, x, y, z, dx, dy, dz)
                 flight = min(jump, t_exit)
                 if cloud_light:
                     _tally_flight(grid, air, x, y, z, dx, dy, dz, w0, w1, w2, flight)
                 x, y, z = x + flight * dx, y + flight * dy, z + flight * dz
                 if t_exit <= jump:
-                    if face == GROUND or face == TOP or not grid.periodic or wraps >= MAX_WRAPS:
-                        event = GROUND if face == GROUND else LEFT
-                        continue
-                    x, y = _wrap(grid, x, y, face, (dx if face == X_SIDE else dy) > 0.0)
-                    wraps += 1
-                i, j, k = _cell_of(grid, x, y, z)
+                    event = GROUND if to_ground else LEFT
+                else:
+                    i, j, k = _cell_of(grid, x, y, z)
                 continue
             tx = ((i + (1 if dx > 0.0 else 0)) * cell + ox - x) / dx if dx != 0.0 else math.inf
             ty = ((j + (1 if dy > 0.0 else 0)) * cell + oy - y) / dy if dy != 0.0 else math.inf
@@ -356,19 +336,11 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             if tx <= ty and tx <= tz:
                 i += 1 if dx > 0.0 else -1
                 if i < 0 or i >= nx:
-                    if not grid.periodic or wraps >= MAX_WRAPS:
-                        event = LEFT
-                    else:
-                        x, y = _wrap(grid, x, y, X_SIDE, dx > 0.0)
-                        i, wraps = i % nx, wraps + 1
+                    event = LEFT
             elif ty <= tz:
                 j += 1 if dy > 0.0 else -1
                 if j < 0 or j >= ny:
-                    if not grid.periodic or wraps >= MAX_WRAPS:
-                        event = LEFT
-                    else:
-                        x, y = _wrap(grid, x, y, Y_SIDE, dy > 0.0)
-                        j, wraps = j % ny, wraps + 1
+                    event = LEFT
             else:
                 k += 1 if dz > 0.0 else -1
                 if k >= nz:
@@ -408,11 +380,9 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
 
 @njit(cache=True)
 def _box_areas(grid: LightGrid) -> tuple[float, float, float]:
-    """The areas of the box's faces across x, y and z that light enters by (a periodic box: its top alone)."""
+    """The areas of the box's faces across x, y and z."""
     nx, ny, nz = grid.sigma.shape
     c2 = grid.cell * grid.cell
-    if grid.periodic:
-        return 0.0, 0.0, nx * ny * c2
     return ny * nz * c2, nx * nz * c2, nx * ny * c2
 
 
@@ -482,12 +452,12 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
           preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
-          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True, periodic: bool = False) -> Field:
+          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True) -> Field:
     """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
     detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
     irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
     Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``; ``air`` off leaves out the air's
-    cloud light (a render without air does not read it); ``periodic``: LightGrid.periodic."""
+    cloud light (a render without air does not read it)."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
     lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
     lo = np.array(lo, float) - cell
@@ -502,7 +472,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sigma = np.zeros((nx, ny, nz))
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
     grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
-                     np.asarray(camera, float), _view_phase(phase), air, periodic)
+                     np.asarray(camera, float), _view_phase(phase), air)
     tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
     air_tally = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)

@@ -334,7 +334,7 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
             fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
                                             ph.mean_cosine(p, 20001), level_preset, ground_z, box=box,
-                                            air=settings.atmosphere, periodic=bool(scene.levels)))
+                                            air=settings.atmosphere))
         scene.light_cache[key] = fields
     return lighting._replace(**light_solve.stacked(fields, levels.light_places(places)))
 
