@@ -39,7 +39,7 @@ REACH = 0.5             # a level's light solve spans its rectangle and this fra
 PHOTONS = 0.5           # from level 2 on, each level's light solve traces this fraction of the inner level's photons
 # A level's light (its light solve's field) hands over to the next level's across a band from BLEND inside its
 # edge to LIGHT_OUT of its half-width outside it (inside its solve's box: LIGHT_OUT < REACH), wider than the
-# clouds' band: the two fields differ by their cells, and across the clouds' band alone that made a 4-6 % step.
+# clouds' band: the two fields differ by their cells, and across the clouds' band alone that made a 4-8 % step.
 LIGHT_OUT = 0.25
 
 
@@ -195,8 +195,8 @@ def weight(r: np.ndarray, x: float, y: float) -> float:
 
 @njit(cache=True, _nrt=False)
 def light_weight(r: np.ndarray, x: float, y: float) -> float:
-    """The weight of a level's light at (x, y) (LIGHT_OUT); the light of the levels ``light_places`` gives
-    sums to 1 over the last level's rectangle."""
+    """The weight of a level's light at (x, y) (LIGHT_OUT); over the last level's rectangle the weights of the
+    records ``light_places`` gives sum to 1."""
     w = 1.0
     if r[HAS_INNER] > 0.0:
         half = 0.5 * min(r[INNER_X1] - r[INNER_X0], r[INNER_Y1] - r[INNER_Y0])

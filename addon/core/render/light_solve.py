@@ -52,7 +52,7 @@ SIMILARITY_ORDER = 30
 # direction to the camera (degrees), which blurs the scattered light's directions by as much.  A droplet's
 # diffraction peak sends 43 % of its light within 2 deg (34 000 times the isotropic value at 0 deg); weighed by
 # it exactly, the rare paths heading within a degree of the camera made blotches over the mixed sky (README,
-# "Light solve noise").
+# "Multiple scattering", Noise).
 VIEW_BLUR_DEG = 10.0
 VIEW_TABLE = 4097       # its table's entries: within 0.1 % of it (weighted by its values), 2 % at most
 # A tally cell's channels: the light towards the camera (RGB), then the fluence (red).
