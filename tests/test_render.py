@@ -111,7 +111,7 @@ def test_jendersie_deon_fit_is_normalised_for_every_diameter(diameter):
 
 def test_a_blurred_phase_function_is_its_mean_over_a_cone():
     droplets, radius = ph.Phase(), math.radians(10.0)
-    cos, values = ph.blurred(droplets.kind, droplets.params, droplets.cos_table, droplets.values, radius)
+    cos, values = ph.blurred(droplets, radius)
     assert 2 * math.pi * np.trapz(values, cos) == pytest.approx(1.0, abs=1e-3)
     # A cone's directions have mean cosine (1 + cos r) / 2 about its axis: the mean cosine shrinks by as much.
     g = 2 * math.pi * np.trapz(values * cos, cos)
@@ -121,7 +121,7 @@ def test_a_blurred_phase_function_is_its_mean_over_a_cone():
     assert values[-1] == pytest.approx(np.trapz(droplets(mu), mu) / (1 - math.cos(radius)), rel=2e-3)
     assert values.max() < 0.01 * droplets(np.array(1.0))            # the diffraction peak is gone
     iso = ph.Phase("isotropic")
-    assert np.allclose(ph.blurred(iso.kind, iso.params, iso.cos_table, iso.values, radius)[1], 1 / (4 * math.pi))
+    assert np.allclose(ph.blurred(iso, radius)[1], 1 / (4 * math.pi))
 
 
 def test_bad_phase_parameters_are_rejected():

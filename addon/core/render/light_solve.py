@@ -505,6 +505,9 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
 
 
+_VIEW_PHASES: dict = {}        # the last phase function's view table, by its parameters and the blur
+
+
 def _view_phase(phase: Phase) -> np.ndarray:
     """The phase function the tally weighs a path's light towards the camera by: the cloud's, blurred over
     VIEW_BLUR_DEG (phase.blurred), on VIEW_TABLE values of cos theta (the blur leaves nothing finer); cached for
@@ -512,13 +515,9 @@ def _view_phase(phase: Phase) -> np.ndarray:
     key = (phase.kind, phase.params.tobytes(), phase.cos_table.tobytes(), phase.values.tobytes(), VIEW_BLUR_DEG)
     if key not in _VIEW_PHASES:
         _VIEW_PHASES.clear()
-        cos_theta, values = ph.blurred(phase.kind, phase.params, phase.cos_table, phase.values,
-                                       math.radians(VIEW_BLUR_DEG))
+        cos_theta, values = ph.blurred(phase, math.radians(VIEW_BLUR_DEG))
         _VIEW_PHASES[key] = np.interp(np.linspace(-1.0, 1.0, VIEW_TABLE), cos_theta, values)
     return _VIEW_PHASES[key]
-
-
-_VIEW_PHASES: dict = {}
 
 
 def filtered(tally: np.ndarray) -> np.ndarray:

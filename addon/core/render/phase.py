@@ -195,16 +195,15 @@ def mie_table(r_eff_um: float = 10.0, v_eff: float = 0.1, wavelength_um: float =
 
 # ------------------------------------------------------------------ the light solve's view of the field
 
-def blurred(phase_kind: int, params: np.ndarray, cos_table: np.ndarray, values: np.ndarray,
-            radius: float, n_theta: int = 1024) -> tuple[np.ndarray, np.ndarray]:
-    """The phase function averaged over a cone of angular ``radius`` (radians) about each direction, as a table
-    (cos_theta ascending, 1/sr), still normalised: blurring the phase function blurs the radiance it is applied
-    to by as much (the two convolutions are one)."""
+def blurred(phase: Phase, radius: float, n_theta: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """The phase function (a Phase, or the kernels' records.Phase: the same fields) averaged over a cone of
+    angular ``radius`` (radians) about each direction, as a table (cos_theta ascending, 1/sr), still normalised:
+    blurring the phase function blurs the radiance it is applied to by as much (the two convolutions are one)."""
     t = np.linspace(0.0, 1.0, n_theta)
     theta = np.pi * t * t                       # dense near the forward peak
     nodes, weights = np.polynomial.legendre.leggauss(48)
     out = np.zeros(n_theta)
-    _cone_mean(phase_kind, params, cos_table, values, theta, radius, nodes, weights, out)
+    _cone_mean(phase.kind, phase.params, phase.cos_table, phase.values, theta, radius, nodes, weights, out)
     cos_theta = np.cos(theta)[::-1].copy()
     out = out[::-1].copy()
     return cos_theta, out / (2.0 * math.pi * np.trapz(out, cos_theta))
