@@ -156,7 +156,8 @@ def test_a_sky_with_levels_bakes_a_volume_per_level_and_the_engine_renders_them_
                                                                                            tmp_path):
     """Horizon (km) continues the 1.6 km domain in levels out to 3 km: the bake makes a Volume object per level
     (children of the sky's, with the cloud material), the engine reads them as levels, and its image is the
-    core's of the same sky; a bake without levels removes them, and the sky file keeps the setting."""
+    core's of the same sky (the clouds on the curved ground); a bake without levels removes them, and the sky file
+    keeps the settings."""
     from addon.core import levels
     from addon.core import sky as sky_mod
     from addon.core.render import from_sky, renderer
@@ -190,9 +191,13 @@ def test_a_sky_with_levels_bakes_a_volume_per_level_and_the_engine_renders_them_
     out = renderer.render(core, mod.settings(empty_scene), 48, 32)
     assert out.rgb.mean() > 0
     np.testing.assert_allclose(pixels, out.rgb[::-1], rtol=1e-4, atol=1e-6 * out.rgb.max())
+    assert out.stats["curvature"]                           # auto: on for a sky with levels
+    empty_scene.multigenre_render.curvature = "OFF"
+    assert mod.settings(empty_scene).curvature == "off"
     path = tmp_path / "levels.toml"
     assert blender.ops.multigenre.save_sky(filepath=str(path)) == {"FINISHED"}
     assert sky_mod.load(path).domain.horizon_km == 3.0
+    assert sky_mod.load(path).render.curvature == "off"
     s.horizon_km = 0.0
     assert blender.ops.multigenre.bake() == {"FINISHED"}
     assert not obj.children and not [o for o in blender.data.objects if "LOD" in o.name]

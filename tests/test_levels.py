@@ -103,8 +103,8 @@ def _ground_view(sky, width=12, height=64):
 def test_a_sheet_sky_with_levels_reaches_the_horizon_without_an_edge():
     """Seen from the ground, a sheet baked over its 10 km domain alone stops at the domain's edge, 35 degrees up:
     its transmittance jumps from one row to the next.  With levels to 60 km it runs on down to a few degrees above
-    the horizon (its clouds lie in a flat frame, so beyond the last level the rays pass under them), where the last
-    level fades out, and no row above steps."""
+    the horizon, where its last level fades out (beyond it the rays pass under the sheet), and no row above
+    steps."""
     alone, elevation = _ground_view(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": 0.0}}))
     reached, _ = _ground_view(sky_mod.from_dict(SHEET))
     high = elevation[1:] > 6.0                          # row pairs above the last level's fade

@@ -250,7 +250,8 @@ def test_height_field_terrain_is_hit_and_lit_by_its_slope():
     terrain = R.Terrain(source="array", array=1000.0 * yy, extent_x=(-5000.0, 5000.0), extent_y=(-5000.0, 5000.0))
     ground = R.ground_record(terrain, np.zeros(3), np.zeros(3))
     # Straight down at the middle: hits at the interpolated height, 500 m.
-    t = it.terrain_hit(ground, (0.0, 0.0, 3000.0), (0.0, 0.0, -1.0), 1e6)
+    flat = R.settings_record(R.RenderSettings(), R.RenderSettings().preset(), R.vol.pack([]))
+    t = it.terrain_hit(flat, ground, (0.0, 0.0, 3000.0), (0.0, 0.0, -1.0), 1e6)
     assert t == pytest.approx(2500.0, abs=0.01)
     nx, ny, nz = it.terrain_normal(ground, 0.0, 0.0)
     assert ny < 0 and nz > 0 and abs(nx) < 1e-9                      # the slope faces -y

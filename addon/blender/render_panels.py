@@ -28,6 +28,7 @@ class MULTIGENRE_PT_render(_EnginePanel, bpy.types.Panel):
         layout.use_property_split = True
         layout.prop(p, "mode")
         layout.prop(p, "scattering")
+        layout.prop(p, "curvature")
         layout.prop(p, "quality")
         layout.prop(p, "phase")
         if p.phase == "JENDERSIE_DEON":

@@ -13,6 +13,12 @@ class MULTIGENRE_PG_render(bpy.types.PropertyGroup):
         ("MULTIPLE", "Multiple", "Light scattered many times inside the clouds, the sky's and the ground's light "
                                  "through them (a photon light solve per frame)"),
         ("PAPER", "Paper", "The paper's model: single scattering of the sun plus mu * A")])
+    curvature: EnumProperty(name="Curvature", default="AUTO", description="Whether the clouds follow the "
+                            "planet's curvature (this engine only: Cycles renders the Volume objects flat)", items=[
+        ("AUTO", "Auto", "On for skies with levels of detail, and where the ground falls more than a voxel below "
+                         "the flat frame at the clouds' far corners"),
+        ("ON", "On", "The clouds follow the curved ground, down below the horizon far away"),
+        ("OFF", "Off", "The clouds stay in the flat frame they were baked in")])
     quality: EnumProperty(name="Quality", default="DEFAULT", description="Steps, shadows and light-solve "
                           "photons: time against error (README: Render benchmark)", items=[
         ("DRAFT", "Draft", "Coarse steps and a coarse shadow volume"),

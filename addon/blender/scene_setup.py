@@ -69,6 +69,7 @@ def render_settings(scene, sky):
     """The sky's [render] table into the engine's settings, the engine's exposure, and Cycles' volume bounces."""
     r, p = sky.render, scene.multigenre_render
     p.mode, p.quality, p.scattering = r.mode.upper(), r.quality.upper(), r.scattering.upper()
+    p.curvature = r.curvature.upper()
     p.phase, p.droplet_diameter, p.g = r.phase.upper(), r.droplet_diameter_um, r.g
     p.atmosphere, p.ambient, p.ground_albedo = r.atmosphere, r.ambient, r.ground_albedo
     if scene.render.engine not in ("CYCLES", "MULTIGENRE_SKY"):

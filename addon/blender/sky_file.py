@@ -136,8 +136,8 @@ def _render_table(scene, irradiance):
     p = scene.multigenre_render
     exposure = scene.view_settings.exposure - scene_setup.ENGINE_EXPOSURE + math.log2(max(irradiance, 1e-9))
     return {"mode": p.mode.lower(), "quality": p.quality.lower(), "scattering": p.scattering.lower(),
-            "phase": p.phase.lower(), "droplet_diameter_um": p.droplet_diameter, "g": p.g,
-            "atmosphere": p.atmosphere, "ambient": p.ambient, "ground_albedo": list(p.ground_albedo),
+            "curvature": p.curvature.lower(), "phase": p.phase.lower(), "droplet_diameter_um": p.droplet_diameter,
+            "g": p.g, "atmosphere": p.atmosphere, "ambient": p.ambient, "ground_albedo": list(p.ground_albedo),
             "exposure_ev": max(-30.0, min(30.0, exposure))}
 
 

@@ -278,6 +278,7 @@ class RenderSpec:
     mode: str = "full"                   # full | simplified
     quality: str = "default"             # draft | default | high | reference
     scattering: str = "multiple"         # multiple | paper
+    curvature: str = "auto"              # auto | on | off: the clouds follow the planet's curvature
     phase: str = "jendersie_deon"
     droplet_diameter_um: float = 20.0
     g: float = 0.85
@@ -542,6 +543,7 @@ def _render(t: _Table) -> RenderSpec:
         mode=t.string("mode", "full", ("full", "simplified")),
         quality=t.string("quality", "default", ("draft", "default", "high", "reference")),
         scattering=t.string("scattering", "multiple", ("multiple", "paper")),
+        curvature=t.string("curvature", "auto", ("auto", "on", "off")),
         phase=t.string("phase", "jendersie_deon", PHASE_FUNCTIONS),
         droplet_diameter_um=t.number("droplet_diameter_um", 20.0, 5.0, 50.0),
         g=t.number("g", 0.85, -0.999, 0.999),

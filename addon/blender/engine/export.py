@@ -101,7 +101,8 @@ def settings(scene):
     return R.RenderSettings(mode=p.mode.lower(), quality=p.quality.lower(), scattering=p.scattering.lower(),
                             phase=ph.Phase(p.phase.lower(), g=p.g, diameter_um=p.droplet_diameter),
                             atmosphere=p.atmosphere, ambient=p.ambient, ground=p.ground,
-                            ground_albedo=tuple(p.ground_albedo), sun_disk=p.sun_disk)
+                            ground_albedo=tuple(p.ground_albedo), sun_disk=p.sun_disk,
+                            curvature=p.curvature.lower())
 
 
 def terrain(scene, depsgraph):

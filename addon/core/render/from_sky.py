@@ -28,7 +28,8 @@ def settings(sky: Sky, mode: str | None = None, quality: str | None = None,
     r = sky.render
     return R.RenderSettings(mode=mode or r.mode, quality=quality or r.quality, scattering=scattering or r.scattering,
                             phase=ph.Phase(r.phase, g=r.g, diameter_um=r.droplet_diameter_um),
-                            atmosphere=r.atmosphere, ambient=r.ambient, ground_albedo=r.ground_albedo)
+                            atmosphere=r.atmosphere, ambient=r.ambient, ground_albedo=r.ground_albedo,
+                            curvature=r.curvature)
 
 
 def scene(sky: Sky, progress: Callable | None = None, baked: None = None, procedural: bool = False) -> RenderScene:

@@ -35,6 +35,9 @@ if TYPE_CHECKING:
 TAU_MAX = 14.0
 # Within clouds the air's coefficients are re-evaluated only after this distance (they vary over kilometres).
 AIR_REUSE_M = 250.0
+# With the planet's curvature no skip through empty bricks is longer than this: how far a ray can bend from its
+# tangent over a skip (cloud_frame_bend) grows with it (by 49 m at this length).
+CURVED_SKIP_M = 25e3
 
 
 class Ray(NamedTuple):
@@ -118,6 +121,60 @@ def ray_box(o: tuple[float, float, float], d: tuple[float, float, float], lo: tu
     return t0, t1
 
 
+@njit(inline="always", cache=True)
+def cloud_frame(settings: Settings, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The clouds' frame at a world point.  With the planet's curvature on, the point's radial projection onto the
+    plane tangent to the planet at the origin (x, y; straight lines stay straight) and its altitude (z), so the
+    clouds, baked flat, follow the curved ground; the world itself when it is off.  The clouds, their shadow volume
+    and the light solve live in this frame and the sun lights them there from one direction; the air and the
+    planet's sphere live in the world."""
+    if not settings.curvature:
+        return x, y, z
+    zc = z + atm.R_GROUND
+    s = atm.R_GROUND / zc
+    return x * s, y * s, math.sqrt(x * x + y * y + zc * zc) - atm.R_GROUND
+
+
+@njit(inline="always", cache=True)
+def cloud_frame_direction(settings: Settings, x: float, y: float, z: float, dx: float, dy: float,
+                          dz: float) -> tuple[float, float, float]:
+    """The derivative of cloud_frame along a world direction d at a world point: the direction a ray has there
+    in the clouds' frame (not of unit length: distances along it are the ray's own)."""
+    if not settings.curvature:
+        return dx, dy, dz
+    zc = z + atm.R_GROUND
+    s = atm.R_GROUND / (zc * zc)
+    r = math.sqrt(x * x + y * y + zc * zc)
+    return s * (dx * zc - x * dz), s * (dy * zc - y * dz), (x * dx + y * dy + zc * dz) / r
+
+
+@njit(inline="always", cache=True)
+def cloud_frame_bend(settings: Settings, z: float, dx: float, dy: float, dz_world: float,
+                     length: float) -> tuple[float, float, float]:
+    """How much steeper, per metre, than its direction (dx, dy in the clouds' frame, cloud_frame_direction) a
+    ray's path there can become over the next ``length`` metres: its curvature in that frame times length / 2, so
+    the path lies between its tangent and the line this much steeper (vol.brick_skip).  The altitude's second
+    derivative is (1 - h'^2) / r, at most 1/R, upwards; the projection's is -2 dz x' / (z + R) (dz the world
+    direction's)."""
+    if not settings.curvature:
+        return 0.0, 0.0, 0.0
+    a = -dz_world / (z + atm.R_GROUND) * length
+    return a * dx, a * dy, 0.5 * length / atm.R_GROUND
+
+
+@njit(inline="always", cache=True)
+def world_box(settings: Settings, lo: np.ndarray | tuple, hi: np.ndarray | tuple) -> tuple[tuple, tuple]:
+    """A world box holding the clouds'-frame box [lo, hi] (cloud_frame): itself when flat; with the curvature,
+    reaching down to where its bottom falls at its farthest corner and out by its top's larger radius."""
+    if not settings.curvature:
+        return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])
+    r = atm.R_GROUND
+    out = (r + max(hi[2], 0.0)) / r
+    far = math.sqrt(max(lo[0] * lo[0], hi[0] * hi[0]) + max(lo[1] * lo[1], hi[1] * hi[1]) + r * r)
+    return ((min(lo[0], lo[0] * out), min(lo[1], lo[1] * out), (r + lo[2]) * r / far - r),
+            (max(hi[0], hi[0] * out), max(hi[1], hi[1] * out), hi[2]))
+
+
 def cloud_values(clouds: Clouds, model: Model | None, x: float, y: float, z: float) -> tuple[float, float]:
     """Cloud sigma and mu at a point: from the model itself (``model`` a core.model.Model), or the grids (None)."""
 
@@ -145,7 +202,7 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
     t = max(t0, 0.0)
     tau = 0.0
     while t < t1:
-        inside, length = vol.brick_skip(clouds, px + t * dx, py + t * dy, pz + t * dz, dx, dy, dz)
+        inside, length = vol.brick_skip(clouds, px + t * dx, py + t * dy, pz + t * dz, dx, dy, dz, 0.0, 0.0, 0.0)
         if not inside:
             t += length + 1e-6 * skip_step
             continue
@@ -348,14 +405,15 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     Returns the path to t + dt, and sigma_cl(p)."""
     tm = t + 0.5 * dt
     x, y, z = _point(ray, tm)
+    cx, cy, cz = cloud_frame(settings, x, y, z)
     sigma_cl = 0.0
     mu = 0.0
     if in_clouds and settings.clouds:
-        sigma_cl, mu = cloud_values(clouds, model, x, y, z)
+        sigma_cl, mu = cloud_values(clouds, model, cx, cy, cz)
     t_cl_sun = 1.0
     if sigma_cl > 0.0 or (settings.atmosphere and settings.full):
         exact = settings.exact_cloud_shadow if sigma_cl > 0.0 else settings.exact_air_shadow
-        t_cl_sun = sun_cloud_transmittance(x, y, z, exact, sigma_cl > 0.0, settings, lighting, shadow, clouds,
+        t_cl_sun = sun_cloud_transmittance(cx, cy, cz, exact, sigma_cl > 0.0, settings, lighting, shadow, clouds,
                                            model)
     air = path.air
     if settings.atmosphere and (not in_clouds or abs(tm - air.at) > AIR_REUSE_M):
@@ -363,11 +421,11 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
     cloud_light = (0.0, 0.0, 0.0)
     if settings.multiple and settings.atmosphere and settings.clouds:
-        cloud_light = air_scattered_in(lighting, x, y, z)
+        cloud_light = air_scattered_in(lighting, cx, cy, cz)
     diffuse = (0.0, 0.0, 0.0)
     if sigma_cl > 0.0:
         if settings.multiple:
-            diffuse = scattered_in(lighting, x, y, z)
+            diffuse = scattered_in(lighting, cx, cy, cz)
         elif settings.ambient:
             a = lighting.ambient
             diffuse = (mu * a[0], mu * a[1], mu * a[2])
@@ -426,11 +484,16 @@ def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> t
         if max(path.transmittance[0], path.transmittance[1], path.transmittance[2]) < settings.transmittance_min:
             break
         x, y, z = _point(ray, t)
-        inside, length = vol.brick_skip(clouds, x, y, z, d[0], d[1], d[2])
+        cx, cy, cz = cloud_frame(settings, x, y, z)
+        dx, dy, dz = cloud_frame_direction(settings, x, y, z, d[0], d[1], d[2])
+        bx, by, bz = cloud_frame_bend(settings, z, dx, dy, d[2], CURVED_SKIP_M)
+        inside, length = vol.brick_skip(clouds, cx, cy, cz, dx, dy, dz, bx, by, bz)
         if inside:
             dt = settings.cloud_step_voxels * length * (1.0 + settings.step_growth * t)
         else:
             dt = length + 1e-6 * settings.skip_step     # exactly to the next brick boundary
+            if settings.curvature:
+                dt = min(dt, CURVED_SKIP_M)
         dt = min(dt, t1 - t)
         path, _ = step(ray, path, t, dt, inside, settings, lighting, shadow, clouds, model)
         if opaque_at == math.inf and path.cloud_transmittance < 0.5:
@@ -450,16 +513,25 @@ def terrain_height(ground: Ground, x: float, y: float) -> float:
     return interpolate.bilinear(ground.heights, row, column)
 
 
+@njit(inline="always", cache=True)
+def _below_terrain(settings: Settings, ground: Ground, o: tuple[float, float, float], d: tuple[float, float, float],
+                   t: float) -> bool:
+    """Whether the ray's point at t lies below the height field (in the clouds' frame: on the curved ground)."""
+    x, y, z = cloud_frame(settings, o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2])
+    return z <= terrain_height(ground, x, y)
+
+
 @njit(cache=True, _nrt=False)
-def terrain_hit(ground: Ground, o: tuple[float, float, float], d: tuple[float, float, float], t_max: float) -> float:
+def terrain_hit(settings: Settings, ground: Ground, o: tuple[float, float, float], d: tuple[float, float, float],
+                t_max: float) -> float:
     """First distance where the ray goes below the height field (inf if never before t_max)."""
     if not ground.terrain:
         return math.inf
-    t0, t1 = ray_box(o, d, (ground.x0, ground.y0, ground.h_min), (ground.x1, ground.y1, ground.h_max))
+    lo, hi = world_box(settings, (ground.x0, ground.y0, ground.h_min), (ground.x1, ground.y1, ground.h_max))
+    t0, t1 = ray_box(o, d, lo, hi)
     t0, t1 = max(t0, 0.0), min(t1, t_max)
     if t0 > t1:
         return math.inf
-    ox, oy, oz = o
     dx, dy, dz = d
     rows, cols = ground.heights.shape
     cell = min((ground.x1 - ground.x0) / (cols - 1), (ground.y1 - ground.y0) / (rows - 1))
@@ -468,19 +540,20 @@ def terrain_hit(ground: Ground, o: tuple[float, float, float], d: tuple[float, f
     dt = min(dt, max((ground.h_max - ground.h_min) / max(abs(dz), 1e-6) / 4.0, 0.5 * cell))
     prev_t = t0
     t = t0
-    while t <= t1:
-        if oz + t * dz <= terrain_height(ground, ox + t * dx, oy + t * dy):
+    while True:
+        if _below_terrain(settings, ground, o, d, t):
             a, b = prev_t, t                      # refine by bisection
             for _ in range(30):
                 m = 0.5 * (a + b)
-                if oz + m * dz <= terrain_height(ground, ox + m * dx, oy + m * dy):
+                if _below_terrain(settings, ground, o, d, m):
                     b = m
                 else:
                     a = m
             return b
+        if t >= t1:
+            return math.inf
         prev_t = t
-        t += dt
-    return math.inf
+        t = min(t + dt, t1)                       # the box's far side too: a flat terrain's box is thin
 
 
 @njit(cache=True)
@@ -504,7 +577,7 @@ def ground_hit(o: tuple[float, float, float], d: tuple[float, float, float], t_m
         return math.inf, False
     g0, g1 = atm.ray_sphere(o[0], o[1], o[2], d[0], d[1], d[2], atm.R_GROUND)
     t_ground = g0 if (g0 > 0.0 and g0 != math.inf) else (g1 if (g0 <= 0.0 < g1 and g1 != math.inf) else math.inf)
-    t_terrain = terrain_hit(ground, o, d, min(t_ground, t_max))
+    t_terrain = terrain_hit(settings, ground, o, d, min(t_ground, t_max))
     if t_terrain < t_ground:
         return t_terrain, True
     return t_ground, False
@@ -515,21 +588,22 @@ def ground_radiance(p: tuple[float, float, float], on_terrain: bool, media: Medi
                     float, float]:
     """R(s): the Lambertian ground at p, lit by the sun through the air and the clouds and by the sky (RGB)."""
     x, y, z = p
-    lighting = media.lighting
+    lighting, settings = media.lighting, media.settings
+    cx, cy, cz = cloud_frame(settings, x, y, z)
     sun = lighting.sun_direction
     if on_terrain:
-        nx, ny, nz = terrain_normal(ground, x, y)
+        nx, ny, nz = terrain_normal(ground, cx, cy)
         cos_n = max(0.0, nx * sun[0] + ny * sun[1] + nz * sun[2])
     else:
         zc = z + atm.R_GROUND
         r = math.sqrt(x * x + y * y + zc * zc)
         cos_n = max(0.0, (x * sun[0] + y * sun[1] + zc * sun[2]) / r)
-    t_atm_sun = air_sun_transmittance(lighting, x, y, z) if media.settings.atmosphere else (1.0, 1.0, 1.0)
-    t_cl_sun = sun_cloud_transmittance(x, y, z, media.settings.exact_ground_shadow, False, media.settings, lighting,
+    t_atm_sun = air_sun_transmittance(lighting, x, y, z) if settings.atmosphere else (1.0, 1.0, 1.0)
+    t_cl_sun = sun_cloud_transmittance(cx, cy, cz, settings.exact_ground_shadow, False, settings, lighting,
                                        media.shadow, media.clouds, media.model)
     e, a = lighting.sun_irradiance, ground.albedo
     s = ground.sky_irradiance
-    sky = ground_scattered(lighting, x, y, s) if media.settings.multiple else (s[0], s[1], s[2])
+    sky = ground_scattered(lighting, cx, cy, s) if settings.multiple else (s[0], s[1], s[2])
     return (a[0] / math.pi * (e[0] * cos_n * t_atm_sun[0] * t_cl_sun + sky[0]),
             a[1] / math.pi * (e[1] * cos_n * t_atm_sun[1] * t_cl_sun + sky[1]),
             a[2] / math.pi * (e[2] * cos_n * t_atm_sun[2] * t_cl_sun + sky[2]))
@@ -583,7 +657,8 @@ def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tu
     # The clouds' box along the ray.
     c0, c1 = math.inf, -math.inf
     if settings.clouds and clouds.layout.shape[0] > 0:
-        c0, c1 = ray_box(o, d, clouds.box_min, clouds.box_max)
+        lo, hi = world_box(settings, clouds.box_min, clouds.box_max)
+        c0, c1 = ray_box(o, d, lo, hi)
         c0, c1 = max(c0, t_start), min(c1, t_end)
     total = max(t_end - t_start, 1e-9)
     if c0 < c1:

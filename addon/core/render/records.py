@@ -109,6 +109,7 @@ class Settings(NamedTuple):
     exact_cloud_shadow: bool    # exact secondary rays for cloud samples (else the shadow volume) ...
     exact_air_shadow: bool      # ... for air samples
     exact_ground_shadow: bool   # ... for the ground
+    curvature: bool             # the clouds follow the planet's curvature (integrator.cloud_frame)
 
 
 VOLUME_LAYOUT = np.dtype([(name, np.int64) for name in (

@@ -36,6 +36,7 @@ __all__ = ["Camera", "Sun", "Terrain", "RenderSettings", "RenderScene", "RenderO
 
 MODES = ("full", "simplified")
 SCATTERING = ("multiple", "paper")
+CURVATURE = ("auto", "on", "off")
 MAX_SHADOW_COARSENING = 2.0
 MAX_PIXELS = 2 ** 27            # the image buffers then take about 9 GiB
 
@@ -60,6 +61,7 @@ class RenderSettings:
     ground_albedo: tuple = (0.1, 0.1, 0.1)
     preset_overrides: dict = field(default_factory=dict)   # replace entries of the quality preset (tests, studies)
     procedural: bool = False        # evaluate sigma and mu from the model at every sample, not from the grids
+    curvature: str = "auto"         # clouds follow the planet's curvature: on, off, or auto (curvature_on)
 
     def preset(self) -> dict[str, float | str]:
         preset = dict(quality_presets()[self.quality])
@@ -74,6 +76,8 @@ class RenderSettings:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.scattering not in SCATTERING:
             raise ValueError(f"scattering must be one of {', '.join(SCATTERING)}, got {self.scattering!r}")
+        if self.curvature not in CURVATURE:
+            raise ValueError(f"curvature must be one of {', '.join(CURVATURE)}, got {self.curvature!r}")
         if self.quality not in quality_presets():
             raise ValueError(f"quality must be one of {', '.join(quality_presets())}, got {self.quality!r}")
 
@@ -229,8 +233,24 @@ def shadow_volume(packed: PackedVolumes, model: Model | None, sun: np.ndarray, p
     return shadow
 
 
-def settings_record(settings: RenderSettings, preset: dict[str, float | str],
-                    packed: PackedVolumes) -> records.Settings:
+def curvature_on(settings: RenderSettings, volumes: list, has_levels: bool) -> bool:
+    """Whether the clouds follow the planet's curvature: as set, or (auto) for a sky with levels of detail and
+    where the planet's surface falls more than one of a volume's voxels below its tangent plane at that volume's
+    farthest corner (a 40 km sky of 100 m voxels stays flat: 63 m)."""
+    if settings.curvature != "auto":
+        return settings.curvature == "on"
+    if has_levels:
+        return True
+    for v in volumes:
+        lo, hi = v.world_bounds()
+        far = math.hypot(max(abs(lo[0]), abs(hi[0])), max(abs(lo[1]), abs(hi[1])))
+        if far * far / (2.0 * atm.R_GROUND) > v.min_voxel_size():
+            return True
+    return False
+
+
+def settings_record(settings: RenderSettings, preset: dict[str, float | str], packed: PackedVolumes,
+                    curvature: bool = False) -> records.Settings:
     for key in SHADOW_KEYS:
         if preset[key] not in ("exact", "volume"):
             raise ValueError(f"quality setting {key} must be 'exact' or 'volume', got {preset[key]!r}")
@@ -251,7 +271,8 @@ def settings_record(settings: RenderSettings, preset: dict[str, float | str],
         skip_step=float(BRICK * voxel),
         exact_cloud_shadow=preset["cloud_shadows"] == "exact",
         exact_air_shadow=preset["air_shadows"] == "exact",
-        exact_ground_shadow=preset["ground_shadows"] == "exact")
+        exact_ground_shadow=preset["ground_shadows"] == "exact",
+        curvature=curvature)
 
 
 def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolumes, model: Model | None, st: Settings,
@@ -366,9 +387,10 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
     if scale > 1 and min(width, height) >= 2 * scale:
         return _render_subsampled(scene, settings, width, height, scale, progress, should_cancel, on_tile)
     t0 = time.perf_counter()
-    packed = vol.pack(scene.volumes if settings.clouds else [])
+    volumes = scene.volumes if settings.clouds else []
+    packed = vol.pack(volumes)
     model = _procedural(scene, settings)
-    st = settings_record(settings, preset, packed)
+    st = settings_record(settings, preset, packed, curvature_on(settings, volumes, bool(scene.levels)))
     lighting, shadow, ground, st = precompute(scene, settings, packed, model, st, preset)
     t_pre = time.perf_counter() - t0
     camera = camera_record(scene.camera, width, height)
@@ -394,5 +416,5 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
     stats = {"seconds": time.perf_counter() - t0, "precompute_seconds": t_pre, "cancelled": cancelled,
              "l_sun_cl": lighting.l_sun_cl.tolist(), "ambient": lighting.ambient.tolist(), "width": width,
              "height": height, "mode": settings.mode, "quality": settings.quality,
-             "scattering": settings.scattering}
+             "scattering": settings.scattering, "curvature": st.curvature}
     return RenderOutput(np.ascontiguousarray(rgb), np.ascontiguousarray(trans), np.ascontiguousarray(depth), stats)

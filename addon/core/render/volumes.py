@@ -535,43 +535,64 @@ def _cell_exit(f: float, g: float, n: int, cell: int, size: int) -> float:
     return np.inf
 
 
+@njit(inline="always", cache=True)
+def _reach_entry(f: tuple[float, float, float], g: tuple[float, float, float], n: tuple[int, int, int]) -> float:
+    """Distance along the ray (g: shifted index per metre) to enter a volume's reach from shifted index f outside
+    it (inf if it never does)."""
+    t0, t1 = 0.0, np.inf
+    for a in range(3):
+        if abs(g[a]) < 1e-300:
+            if f[a] < -0.5 or f[a] > n[a] + 0.5:
+                return np.inf
+        else:
+            ta, tb = (-0.5 - f[a]) / g[a], (n[a] + 0.5 - f[a]) / g[a]
+            if ta > tb:
+                ta, tb = tb, ta
+            t0, t1 = max(t0, ta), min(t1, tb)
+    return t0 if t0 <= t1 else np.inf
+
+
+@njit(inline="always", cache=True)
+def _brick_exit(f: tuple[float, float, float], g: tuple[float, float, float], n: tuple[int, int, int],
+                b: tuple[int, int, int], size: int) -> float:
+    """Distance along the ray to leave the brick (or tile) b of ``size`` cells."""
+    return min(_cell_exit(f[0], g[0], n[0], b[0], size), _cell_exit(f[1], g[1], n[1], b[1], size),
+               _cell_exit(f[2], g[2], n[2], b[2], size))
+
+
 @njit(cache=True, _nrt=False)
-def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float) -> tuple[bool, float]:
+def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float, bx: float, by: float,
+               bz: float) -> tuple[bool, float]:
     """Whether any volume's brick at a world point holds cloud, and then the finest voxel size of those volumes
     (the march steps by it, so a volume of fine voxels does not slow the march through coarse ones); if none
     does, the distance along d to the nearest brick boundary (or volume entry) of any volume, which the march
-    can skip without missing a cloud.
+    can skip without missing a cloud.  A ray that bends away from d (the planet's curvature,
+    integrator.cloud_frame_bend; b = 0 for a straight ray) lies between d and the line d + b, so the skip is the
+    shorter of the two lines'.
 
     A volume reaches one voxel beyond its outer voxel centres, where trilinear sigma falls to 0: shifted index
     f = index + 0.5 in [-0.5, n + 0.5]; the edge bricks hold that margin."""
     skip = np.inf
     voxel = np.inf
     occ = clouds.occupancy
+    straight = bx == 0.0 and by == 0.0 and bz == 0.0
     for k in range(clouds.layout.shape[0]):
         m = clouds.world_to_index[k]
         fx, fy, fz = _index(m, x, y, z)
-        fx, fy, fz = fx + 0.5, fy + 0.5, fz + 0.5
-        gx = m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz
-        gy = m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz
-        gz = m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz
+        f = (fx + 0.5, fy + 0.5, fz + 0.5)
+        g = (m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz, m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz,
+             m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz)
+        bent = (g[0] + m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz, g[1] + m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz,
+                g[2] + m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
         v = clouds.layout[k]
-        nx, ny, nz = v.nx, v.ny, v.nz
-        if fx < -0.5 or fy < -0.5 or fz < -0.5 or fx > nx + 0.5 or fy > ny + 0.5 or fz > nz + 0.5:
-            # Distance to enter this volume's reach.
-            t0, t1 = 0.0, np.inf
-            for f, g, n in ((fx, gx, nx), (fy, gy, ny), (fz, gz, nz)):
-                if abs(g) < 1e-300:
-                    if f < -0.5 or f > n + 0.5:
-                        t0, t1 = np.inf, -np.inf
-                else:
-                    ta, tb = (-0.5 - f) / g, (n + 0.5 - f) / g
-                    if ta > tb:
-                        ta, tb = tb, ta
-                    t0, t1 = max(t0, ta), min(t1, tb)
-            if t0 <= t1:
-                skip = min(skip, t0)
+        n = (v.nx, v.ny, v.nz)
+        if f[0] < -0.5 or f[1] < -0.5 or f[2] < -0.5 or f[0] > n[0] + 0.5 or f[1] > n[1] + 0.5 or f[2] > n[2] + 0.5:
+            skip = min(skip, _reach_entry(f, g, n))
+            if straight:
+                continue
+            skip = min(skip, _reach_entry(f, bent, n))
             continue
-        bi, bj, bk = _brick_of(fx, nx, BRICK), _brick_of(fy, ny, BRICK), _brick_of(fz, nz, BRICK)
+        bi, bj, bk = _brick_of(f[0], n[0], BRICK), _brick_of(f[1], n[1], BRICK), _brick_of(f[2], n[2], BRICK)
         row = clouds.occupancy_tiles[v.occupancy_offset + ((bi // TILE) * v.oy + bj // TILE) * v.oz + bk // TILE]
         if row >= 0:
             if occ[row, ((bi % TILE) * TILE + bj % TILE) * TILE + bk % TILE]:
@@ -580,8 +601,9 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
             size = BRICK
         else:               # the whole tile is empty: skip to its boundary
             bi, bj, bk, size = bi // TILE, bj // TILE, bk // TILE, BRICK * TILE
-        skip = min(skip, _cell_exit(fx, gx, nx, bi, size), _cell_exit(fy, gy, ny, bj, size),
-                   _cell_exit(fz, gz, nz, bk, size))
+        skip = min(skip, _brick_exit(f, g, n, (bi, bj, bk), size))
+        if not straight:
+            skip = min(skip, _brick_exit(f, bent, n, (bi, bj, bk), size))
     if voxel < np.inf:
         return True, voxel
     return False, skip
