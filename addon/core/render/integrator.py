@@ -7,7 +7,8 @@
 ``trace`` is equation 3 for one ray, ``step`` one step of the integrals 4 and 5, exact for coefficients constant
 over the step (Hillaire 2016, eq. 17): J += T (S - S exp(-sigma_t dt)) / sigma_t, then T *= exp(-sigma_t dt).
 In *full* mode the atmosphere's sun rays are shadowed by the clouds; in *simplified* mode they are not, and cloud
-work is skipped where sigma = 0.  The kernels take the records of ``records.py``.
+work is skipped where sigma = 0.  With the planet's curvature on, every cloud lookup of a camera ray is made in the
+clouds' frame (``cloud_frame``).  The kernels take the records of ``records.py``.
 """
 from __future__ import annotations
 

@@ -560,6 +560,14 @@ def _brick_exit(f: tuple[float, float, float], g: tuple[float, float, float], n:
                _cell_exit(f[2], g[2], n[2], b[2], size))
 
 
+@njit(inline="always", cache=True)
+def _bent(m: np.ndarray, g: tuple[float, float, float], bx: float, by: float,
+          bz: float) -> tuple[float, float, float]:
+    """The ray's index direction g bent by b (world units per metre): g + M b."""
+    return (g[0] + m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz, g[1] + m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz,
+            g[2] + m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
+
+
 @njit(cache=True, _nrt=False)
 def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float, bx: float, by: float,
                bz: float) -> tuple[bool, float]:
@@ -582,15 +590,12 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
         f = (fx + 0.5, fy + 0.5, fz + 0.5)
         g = (m[0, 0] * dx + m[0, 1] * dy + m[0, 2] * dz, m[1, 0] * dx + m[1, 1] * dy + m[1, 2] * dz,
              m[2, 0] * dx + m[2, 1] * dy + m[2, 2] * dz)
-        bent = (g[0] + m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz, g[1] + m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz,
-                g[2] + m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
         v = clouds.layout[k]
         n = (v.nx, v.ny, v.nz)
         if f[0] < -0.5 or f[1] < -0.5 or f[2] < -0.5 or f[0] > n[0] + 0.5 or f[1] > n[1] + 0.5 or f[2] > n[2] + 0.5:
             skip = min(skip, _reach_entry(f, g, n))
-            if straight:
-                continue
-            skip = min(skip, _reach_entry(f, bent, n))
+            if not straight:
+                skip = min(skip, _reach_entry(f, _bent(m, g, bx, by, bz), n))
             continue
         bi, bj, bk = _brick_of(f[0], n[0], BRICK), _brick_of(f[1], n[1], BRICK), _brick_of(f[2], n[2], BRICK)
         row = clouds.occupancy_tiles[v.occupancy_offset + ((bi // TILE) * v.oy + bj // TILE) * v.oz + bk // TILE]
@@ -603,7 +608,7 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
             bi, bj, bk, size = bi // TILE, bj // TILE, bk // TILE, BRICK * TILE
         skip = min(skip, _brick_exit(f, g, n, (bi, bj, bk), size))
         if not straight:
-            skip = min(skip, _brick_exit(f, bent, n, (bi, bj, bk), size))
+            skip = min(skip, _brick_exit(f, _bent(m, g, bx, by, bz), n, (bi, bj, bk), size))
     if voxel < np.inf:
         return True, voxel
     return False, skip
