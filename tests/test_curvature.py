@@ -62,7 +62,8 @@ def test_the_clouds_frame_is_the_altitude_over_the_curved_ground_along_the_radiu
     d /= np.linalg.norm(d)
     h = 1.0
     ahead, behind = np.array(it.cloud_frame(on, *(p + h * d))), np.array(it.cloud_frame(on, *(p - h * d)))
-    np.testing.assert_allclose(it.cloud_frame_direction(on, *p, *d), (ahead - behind) / (2 * h), rtol=1e-6)
+    direction = it.cloud_frame_direction(on, *p, it.cloud_frame(on, *p)[2], *d)
+    np.testing.assert_allclose(direction, (ahead - behind) / (2 * h), rtol=1e-6)
     # the world box holds every corner of the curved box
     lo, hi = np.array([-200e3, -150e3, 1000.0]), np.array([180e3, 200e3, 12000.0])
     wlo, whi = it.world_box(on, lo, hi)

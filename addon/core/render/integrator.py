@@ -137,16 +137,16 @@ def cloud_frame(settings: Settings, x: float, y: float, z: float) -> tuple[float
 
 
 @njit(inline="always", cache=True)
-def cloud_frame_direction(settings: Settings, x: float, y: float, z: float, dx: float, dy: float,
+def cloud_frame_direction(settings: Settings, x: float, y: float, z: float, altitude: float, dx: float, dy: float,
                           dz: float) -> tuple[float, float, float]:
-    """The derivative of cloud_frame along a world direction d at a world point: the direction a ray has there
-    in the clouds' frame (not of unit length: distances along it are the ray's own)."""
+    """The derivative of cloud_frame along a world direction d at a world point (``altitude``: its cloud_frame z):
+    the direction a ray has there in the clouds' frame (not of unit length: distances along it are the ray's
+    own)."""
     if not settings.curvature:
         return dx, dy, dz
     zc = z + atm.R_GROUND
     s = atm.R_GROUND / (zc * zc)
-    r = math.sqrt(x * x + y * y + zc * zc)
-    return s * (dx * zc - x * dz), s * (dy * zc - y * dz), (x * dx + y * dy + zc * dz) / r
+    return s * (dx * zc - x * dz), s * (dy * zc - y * dz), (x * dx + y * dy + zc * dz) / (altitude + atm.R_GROUND)
 
 
 @njit(inline="always", cache=True)
@@ -331,8 +331,8 @@ def air_sun_transmittance(lighting: Lighting, x: float, y: float, z: float) -> t
 
 
 @njit(cache=True)
-def _air(x: float, y: float, z: float, t: float, lighting: Lighting) -> Air:
-    rayleigh, mie, extinction = atm.air_at(atm.altitude(x, y, z))
+def _air(altitude: float, x: float, y: float, z: float, t: float, lighting: Lighting) -> Air:
+    rayleigh, mie, extinction = atm.air_at(altitude)
     return Air(rayleigh, mie, extinction, air_sun_transmittance(lighting, x, y, z), t)
 
 
@@ -418,7 +418,8 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
                                            model)
     air = path.air
     if settings.atmosphere and (not in_clouds or abs(tm - air.at) > AIR_REUSE_M):
-        air = _air(x, y, z, tm, lighting)
+        # with the curvature the clouds' frame has the altitude already
+        air = _air(cz if settings.curvature else atm.altitude(x, y, z), x, y, z, tm, lighting)
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
     cloud_light = (0.0, 0.0, 0.0)
     if settings.multiple and settings.atmosphere and settings.clouds:
@@ -486,7 +487,7 @@ def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> t
             break
         x, y, z = _point(ray, t)
         cx, cy, cz = cloud_frame(settings, x, y, z)
-        dx, dy, dz = cloud_frame_direction(settings, x, y, z, d[0], d[1], d[2])
+        dx, dy, dz = cloud_frame_direction(settings, x, y, z, cz, d[0], d[1], d[2])
         bx, by, bz = cloud_frame_bend(settings, z, dx, dy, d[2], CURVED_SKIP_M)
         inside, length = vol.brick_skip(clouds, cx, cy, cz, dx, dy, dz, bx, by, bz)
         if inside:
