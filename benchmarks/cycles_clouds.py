@@ -21,8 +21,13 @@ rest) and the base (blocks whose nearest cloud, at the depth pass, lies in the l
 Cycles' time to the engine's error: Cycles at 16 and 64 samples (another seed) against the reference give its
 error as a * samples^-1/2 and its time as t0 + k * samples, solved for the engine's RMSE, both errors less the
 reference's own noise (cycles_time_to).
+Cycles stops at 1024 volume bounces, too few for the thick decks and towers, so the converged reference is the
+project's own path tracer (benchmarks/path_tracer.py: unbounded paths, 1024 samples, cached in
+benchmarks/results/path_tracer/); each row says how it stands against Cycles (its paths cut at Cycles' 256
+bounces against Cycles' mean) and how far Cycles at 256 and 1024 bounces is from it, and gives the engine's errors
+against it too.
 Writes benchmarks/results/cycles_clouds.json, cycles_clouds.png and a picture per scene (engine paper | engine
-multiple | Cycles).
+multiple | Cycles | path tracer).
 """
 from __future__ import annotations
 
@@ -52,13 +57,17 @@ from addon.core.render import image, integrator  # noqa: E402
 from addon.core.render import phase as ph  # noqa: E402
 from addon.core.render import renderer as R  # noqa: E402
 from addon.core.render import volumes as V  # noqa: E402
+from benchmarks import path_tracer  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 CACHE = RESULTS / "cycles"
+PATH_TRACED = RESULTS / "path_tracer"
 G = 0.85
 WIDTH, HEIGHT = 128, 72
 LIGHTS = {"side": 90.0, "front": 180.0, "back": 0.0}     # sun azimuth from the camera's view direction (north)
 CYCLES_VERSION = 2
+PATH_TRACER_VERSION = 2
+PATH_TRACER_SAMPLES = 1024
 FITTED = ("cumulus_mediocris",)
 
 
@@ -157,17 +166,33 @@ def grids_hash(path: Path) -> str:
     return digest.hexdigest()[:16]
 
 
+def cached(folder: Path, settings: dict, make) -> tuple[np.ndarray, float]:
+    """``make()``'s (image, seconds), kept in ``folder`` as .npy beside a JSON of ``settings`` (its key)."""
+    name = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+    npy, meta = folder / f"{name}.npy", folder / f"{name}.json"
+    if npy.exists() and meta.exists():
+        return np.load(npy), json.loads(meta.read_text())["seconds"]
+    rgb, seconds = make()
+    folder.mkdir(parents=True, exist_ok=True)
+    np.save(npy, rgb)
+    meta.write_text(json.dumps({**settings, "seconds": seconds}, indent=1))
+    return rgb, seconds
+
+
+def camera_key(c: R.Camera) -> list[float]:
+    return [round(float(v), 6) for v in [*c.world_position(), *np.ravel(c.world_rotation()), c.focal_mm]]
+
+
 def cycles(vdb_path: Path, grids: str, c: R.Camera, light: str, bounces: int, samples: int,
            seed: int) -> tuple[np.ndarray, float]:
     """Cycles' linear radiance (H, W, 3), rows bottom to top, and its render time; cached."""
-    settings = {"grids": grids, "camera": [*c.world_position(), *np.ravel(c.world_rotation()), c.focal_mm],
-                "light": light, "bounces": bounces, "samples": samples, "seed": seed, "size": [WIDTH, HEIGHT],
-                "g": G, "version": CYCLES_VERSION}
-    settings["camera"] = [round(float(v), 6) for v in settings["camera"]]
-    name = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
-    npy, meta = CACHE / f"{name}.npy", CACHE / f"{name}.json"
-    if npy.exists() and meta.exists():
-        return np.load(npy), json.loads(meta.read_text())["seconds"]
+    settings = {"grids": grids, "camera": camera_key(c), "light": light, "bounces": bounces, "samples": samples,
+                "seed": seed, "size": [WIDTH, HEIGHT], "g": G, "version": CYCLES_VERSION}
+    return cached(CACHE, settings, lambda: render_cycles(vdb_path, c, light, bounces, samples, seed))
+
+
+def render_cycles(vdb_path: Path, c: R.Camera, light: str, bounces: int, samples: int,
+                  seed: int) -> tuple[np.ndarray, float]:
     import bpy
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -227,10 +252,34 @@ def cycles(vdb_path: Path, grids: str, c: R.Camera, light: str, bounces: int, sa
     img = bpy.data.images.load(str(path))
     rgb = np.array(img.pixels[:], np.float32).reshape(HEIGHT, WIDTH, 4)[..., :3]     # bottom row first
     shutil.rmtree(path.parent, ignore_errors=True)
-    CACHE.mkdir(parents=True, exist_ok=True)
-    np.save(npy, rgb)
-    meta.write_text(json.dumps({**settings, "seconds": seconds}, indent=1))
     return rgb, seconds
+
+
+def path_traced(vdb_path: Path, grids: str, c: R.Camera, light: str, bounces: int | None, samples: int,
+                seed: int) -> tuple[np.ndarray, float]:
+    """The project's own path tracer (benchmarks/path_tracer.py) on the same file, camera and sun: (H, W, 3)
+    rows bottom to top, and its time; ``bounces`` None for unbounded paths; cached."""
+    settings = {"grids": grids, "camera": camera_key(c), "light": light, "bounces": bounces, "samples": samples,
+                "seed": seed, "size": [WIDTH, HEIGHT], "g": G, "version": PATH_TRACER_VERSION}
+
+    def make() -> tuple[np.ndarray, float]:
+        density, origin, voxel = dense_density(vdb_path)
+        s = sun(light)
+        t = time.perf_counter()
+        grey = path_tracer.render(density, origin, voxel, c.world_position(), c.world_rotation(),
+                                  c.sensor_mm / c.focal_mm, WIDTH, HEIGHT, np.asarray(s.direction(), float),
+                                  s.angular_radius, G, samples, bounces, seed)
+        return np.repeat(grey[..., None], 3, axis=2).astype(np.float32), time.perf_counter() - t
+    return cached(PATH_TRACED, settings, make)
+
+
+def dense_density(vdb_path: Path) -> tuple[np.ndarray, np.ndarray, float]:
+    """The file's density over its active box, the world position of that box's first voxel, the voxel size."""
+    grid = next(g for g in bundled.openvdb().readAll(str(vdb_path))[0] if g.name == "density")
+    lo, hi = grid.evalActiveVoxelBoundingBox()
+    values = np.zeros([int(h) - int(a) + 1 for a, h in zip(lo, hi)], np.float32)
+    grid.copyToArray(values, ijk=lo)
+    return values, np.array(grid.transform.indexToWorld(tuple(int(v) for v in lo))), grid.transform.voxelSize()[0]
 
 
 def blocks(a: np.ndarray, n: int = 4) -> np.ndarray:
@@ -310,6 +359,8 @@ def main(quick: bool = False, names: list[str] | None = None) -> None:
     if names is None and not quick:
         plot(rows)
     table(rows)
+    if not quick:
+        converged_table(rows)
 
 
 def measure(scene: Scene, light: str, path: Path, grids: str, volume: V.CloudVolume, cam: R.Camera,
@@ -331,11 +382,14 @@ def measure(scene: Scene, light: str, path: Path, grids: str, volume: V.CloudVol
            "paper_default": {**compare(paper.rgb, reference, cloud), "seconds": paper_s},
            # Cycles with 0 volume bounces is single scattering: the paper's model.
            "paper_default_against_cycles_single": compare(paper.rgb, refs[0][0], cloud)}
+    converged = None
     if not quick:
         row["cycles_by_samples"] = []
         for n in (16, 64):
             rgb, seconds = cycles(path, grids, cam, light, top, n, 3)
             row["cycles_by_samples"].append((n, compare(rgb, reference, cloud)["rmse"], seconds))
+        converged, row["path_tracer"] = converged_reference(path, grids, cam, light, cloud, top)
+        row["paper_default"]["against_converged"] = compare(paper.rgb, converged, cloud)
     pictures = [paper.rgb]
     for quality in ("draft", "default", "high"):
         out, seconds = engine(volume, cam, light, "multiple", quality)
@@ -345,11 +399,34 @@ def measure(scene: Scene, light: str, path: Path, grids: str, volume: V.CloudVol
                             for k, m in masks.items() if k != "all"}}
         if not quick:
             cell.update(cycles_time_to(cell["rmse"], row["cycles_by_samples"], row["cycles_seed_noise"]))
+            cell["against_converged"] = compare(out.rgb, converged, cloud)
         row[f"multiple_{quality}"] = cell
         if quality == "default":
             pictures.append(out.rgb)
-    picture(RESULTS / f"cycles_{scene.name}_{light}.png", pictures + [reference])
+    picture(RESULTS / f"cycles_{scene.name}_{light}.png",
+            pictures + [reference] + ([] if converged is None else [converged]))
     return row
+
+
+def converged_reference(path: Path, grids: str, cam: R.Camera, light: str, cloud: np.ndarray,
+                        top: int) -> tuple[np.ndarray, dict]:
+    """The own path tracer's unbounded image, and how it stands against Cycles: its paths cut at Cycles' bounces
+    against Cycles' mean there (do the two agree?), and Cycles at each bounce count against it (how far from
+    converged is Cycles?); means over the cloud pixels."""
+    converged, seconds = path_traced(path, grids, cam, light, None, PATH_TRACER_SAMPLES, 1)
+    capped, _ = path_traced(path, grids, cam, light, top, PATH_TRACER_SAMPLES // 4, 2)
+    second, _ = path_traced(path, grids, cam, light, None, PATH_TRACER_SAMPLES // 4, 3)
+    mean = float(converged.mean(axis=2)[cloud].mean())
+    info = {"mean": mean, "seconds": seconds, "samples": PATH_TRACER_SAMPLES,
+            # Two renders of 1024 and 256 samples differ by sqrt(1 + 4) times the first's own noise.
+            "noise": compare(second, converged, cloud)["rmse"] / np.sqrt(5.0),
+            "capped_against_cycles": float(capped.mean(axis=2)[cloud].mean()) / float(
+                cycles(path, grids, cam, light, top, 64, 1)[0].mean(axis=2)[cloud].mean()) - 1.0,
+            "cycles_against": {}}
+    for bounces in (top, 1024):
+        rgb, _ = cycles(path, grids, cam, light, bounces, 64, 1)
+        info["cycles_against"][str(bounces)] = float(rgb.mean(axis=2)[cloud].mean()) / mean - 1.0
+    return converged, info
 
 
 def table(rows: list[dict]) -> None:
@@ -370,22 +447,40 @@ def table(rows: list[dict]) -> None:
               f"| {pct(d)} / {pct(d, 'rmse')} ({d['seconds']:.1f} s) | {split} | {equal} |")
 
 
+def converged_table(rows: list[dict]) -> None:
+    def pct(c: dict | None, key: str = "mean_error") -> str:
+        return "—" if c is None or c.get(key) is None else f"{c[key]:+.0%}" if key == "mean_error" else f"{c[key]:.0%}"
+    print("| scene | light | path tracer: mean (s) | its noise | cut at 256 bounces against Cycles' | Cycles 256 / "
+          "1024 bounces against it | paper | multiple draft | multiple default |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        pt = r["path_tracer"]
+        cyc = " / ".join(f"{v:+.1%}" for v in pt["cycles_against"].values())
+        cells = " | ".join(f"{pct(r[k]['against_converged'])} / {pct(r[k]['against_converged'], 'rmse')}"
+                           for k in ("paper_default", "multiple_draft", "multiple_default"))
+        print(f"| {r['scene']}{'' if r['held_out'] else ' (fitted)'} | {r['light']} | {pt['mean']:.4g} "
+              f"({pt['seconds']:.0f} s) | {pt['noise']:.0%} | {pt['capped_against_cycles']:+.1%} | {cyc} | {cells} |")
+
+
 def plot(rows: list[dict]) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for (quality, marker), colour in zip((("draft", "s"), ("default", "o"), ("high", "^")), ("C0", "C1", "C2")):
-        for held in (False, True):
-            sel = [r[f"multiple_{quality}"] for r in rows if r["held_out"] == held]
-            ax.scatter([100 * c["mean_error"] for c in sel], [100 * c["rmse"] for c in sel], marker=marker,
-                       facecolors="none" if held else colour, edgecolors=colour,
-                       label=f"{quality}{' (held out: open)' if held else ' (fitted)'}")
-    ax.axvspan(-5, 5, color="green", alpha=0.08)
-    ax.axhline(10, color="grey", ls=":", lw=0.8)
-    ax.set(xlabel="mean cloud radiance error against Cycles (%)", ylabel="relative RMSE of 4×4 blocks (%)",
-           title="multiple scattering against Cycles, per scene and light")
-    ax.legend(fontsize=7)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.5), sharey=True)
+    for ax, against in zip(axes, ("Cycles (256 bounces)", "the converged path tracer")):
+        for (quality, marker), colour in zip((("draft", "s"), ("default", "o"), ("high", "^")), ("C0", "C1", "C2")):
+            for held in (False, True):
+                sel = [r[f"multiple_{quality}"] for r in rows if r["held_out"] == held]
+                if against.startswith("the"):
+                    sel = [c["against_converged"] for c in sel]
+                ax.scatter([100 * c["mean_error"] for c in sel], [100 * c["rmse"] for c in sel], marker=marker,
+                           facecolors="none" if held else colour, edgecolors=colour,
+                           label=f"{quality}{' (held out: open)' if held else ' (fitted)'}")
+        ax.axvspan(-5, 5, color="green", alpha=0.08)
+        ax.axhline(10, color="grey", ls=":", lw=0.8)
+        ax.set(xlabel=f"mean cloud radiance error against {against} (%)", title=f"against {against}")
+    axes[0].set_ylabel("relative RMSE of 4×4 blocks (%)")
+    axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(RESULTS / "cycles_clouds.png", dpi=110)
 
