@@ -451,13 +451,14 @@ def converged_table(rows: list[dict]) -> None:
     def pct(c: dict | None, key: str = "mean_error") -> str:
         return "—" if c is None or c.get(key) is None else f"{c[key]:+.0%}" if key == "mean_error" else f"{c[key]:.0%}"
     print("| scene | light | path tracer: mean (s) | its noise | cut at 256 bounces against Cycles' | Cycles 256 / "
-          "1024 bounces against it | paper | multiple draft | multiple default |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "1024 bounces against it | paper | multiple draft | multiple default | multiple high |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         pt = r["path_tracer"]
         cyc = " / ".join(f"{v:+.1%}" for v in pt["cycles_against"].values())
         cells = " | ".join(f"{pct(r[k]['against_converged'])} / {pct(r[k]['against_converged'], 'rmse')}"
-                           for k in ("paper_default", "multiple_draft", "multiple_default"))
+                           + (f" ({r[k]['seconds']:.1f} s)" if k == "multiple_high" else "")
+                           for k in ("paper_default", "multiple_draft", "multiple_default", "multiple_high"))
         print(f"| {r['scene']}{'' if r['held_out'] else ' (fitted)'} | {r['light']} | {pt['mean']:.4g} "
               f"({pt['seconds']:.0f} s) | {pt['noise']:.0%} | {pt['capped_against_cycles']:+.1%} | {cyc} | {cells} |")
 
