@@ -429,9 +429,12 @@ def converged_reference(path: Path, grids: str, cam: R.Camera, light: str, cloud
     return converged, info
 
 
+def pct(c: dict, key: str = "mean_error") -> str:
+    """A table cell: a mean error signed, an RMSE not, "—" where a region had too few blocks."""
+    return "—" if c.get(key) is None else f"{c[key]:+.0%}" if key == "mean_error" else f"{c[key]:.0%}"
+
+
 def table(rows: list[dict]) -> None:
-    def pct(c: dict, key: str = "mean_error") -> str:
-        return "—" if c.get(key) is None else f"{c[key]:+.0%}" if key == "mean_error" else f"{c[key]:.0%}"
     print("| scene | light | Cycles mean by bounces | Cycles seed noise | paper | multiple draft | multiple default "
           "| default: lit / shadow / base (mean) | Cycles to equal RMSE |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -448,8 +451,6 @@ def table(rows: list[dict]) -> None:
 
 
 def converged_table(rows: list[dict]) -> None:
-    def pct(c: dict | None, key: str = "mean_error") -> str:
-        return "—" if c is None or c.get(key) is None else f"{c[key]:+.0%}" if key == "mean_error" else f"{c[key]:.0%}"
     print("| scene | light | path tracer: mean (s) | its noise | cut at 256 bounces against Cycles' | Cycles 256 / "
           "1024 bounces against it | paper | multiple draft | multiple default | multiple high |")
     print("|---|---|---|---|---|---|---|---|---|---|")
