@@ -82,6 +82,20 @@ def setup_render(scene, width, height, samples, camera=None, target=None, engine
     scene.cycles.volume_bounces = 2
 
 
+def add_ground(scene, albedo=0.1, size_m=400000.0):
+    """A grey ground plane for Cycles of the engine's ground albedo (the engine draws its own planet ground)."""
+    mesh = bpy.data.meshes.new("ground")
+    h = size_m / 2 / scene.unit_settings.scale_length
+    mesh.from_pydata([(-h, -h, 0), (h, -h, 0), (h, h, 0), (-h, h, 0)], [], [(0, 1, 2, 3)])
+    mat = bpy.data.materials.new("ground")
+    mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (albedo, albedo, albedo, 1)
+    mat.node_tree.nodes["Principled BSDF"].inputs["Roughness"].default_value = 1.0
+    mesh.materials.append(mat)
+    obj = bpy.data.objects.new("ground", mesh)
+    scene.collection.objects.link(obj)
+    return obj
+
+
 def main(argv):
     cycles = "--cycles" in argv
     argv = [a for a in argv if a != "--cycles"]

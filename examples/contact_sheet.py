@@ -1,10 +1,13 @@
 """Render every genre preset (examples/genres/*.toml) and the mixed sky headless, and assemble a contact sheet.
 
     .venv/bin/python examples/contact_sheet.py out/contact [--engine own|cycles] [--width 320 --height 180]
+        [--skies nimbostratus,stratus] [--bounces 16]
 
-Writes one PNG per sky and contact_sheet.png (labelled tiles) in the output folder.  ``--engine own`` (the
+Writes one PNG per sky and contact_sheet.png (labelled tiles of every sky's PNG in the output folder, so that
+``--skies`` re-renders some tiles of an earlier sheet).  ``--engine own`` (the
 default) uses the add-on's own renderer (multiple scattering, the default); ``cycles`` bakes and renders through
-Blender with Cycles.
+Blender with Cycles (the sun and sky of *Match World and Sun*, a ground of the engine's albedo, ``--bounces``
+volume bounces: a nimbostratus deck lets almost no light through at the default 16, and needs about 1024).
 """
 import argparse
 import sys
@@ -17,9 +20,10 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parent
+FOCAL_MM = 18.0
 
 
-def render_sky(sky_file, out_dir, width, height, samples):
+def render_sky(sky_file, out_dir, width, height, samples, bounces):
     bpy.ops.wm.read_homefile(use_empty=True)          # a clean scene; preferences (the extension) stay
     scene = bpy.context.scene
     if bpy.ops.multigenre.load_sky(filepath=str(sky_file)) != {"FINISHED"}:
@@ -30,8 +34,17 @@ def render_sky(sky_file, out_dir, width, height, samples):
         raise RuntimeError(f"could not bake {sky_file}")
     camera, target = camera_for(min(g.base_m for g in s.genres), max(layer_top(g) for g in s.genres),
                                 s.x_range, s.y_range)
-    br.setup_render(scene, width, height, samples, camera=camera, target=target)
-    scene.view_settings.view_transform = "AgX"
+    # The engine's view settings, sun and sky: Match World and Sun's sunlight and Sky Texture, the engine's
+    # ground albedo on a plane past the horizon, and the own engine's lens.
+    br.setup_render(scene, width, height, samples, camera=camera, target=target, engine="MULTIGENRE_SKY")
+    for light in [o for o in scene.objects if o.type == "LIGHT"]:
+        bpy.data.objects.remove(light)
+    bpy.ops.multigenre.setup_world()
+    br.add_ground(scene, size_m=2.0e6)
+    scene.camera.data.lens = FOCAL_MM
+    scene.render.engine = "CYCLES"
+    scene.cycles.device, scene.cycles.samples = "CPU", samples
+    scene.cycles.volume_bounces = scene.cycles.max_bounces = bounces
     png = out_dir / f"{sky_file.stem}.png"
     scene.render.filepath = str(png)
     bpy.ops.render.render(write_still=True)
@@ -52,7 +65,7 @@ def render_own(sky_file, out_dir, width, height):
             for g in s.genres]
     position, target = camera_for(min(g.params["base_m"] for g in s.genres), max(tops), s.domain.x, s.domain.y)
     scene = from_sky.scene(s)
-    scene.camera = renderer.Camera.look_at(position, target, focal_mm=18.0)
+    scene.camera = renderer.Camera.look_at(position, target, focal_mm=FOCAL_MM)
     out = renderer.render(scene, from_sky.settings(s, quality="default"), width, height)
     return image.write(out, out_dir / f"{sky_file.stem}.png", irradiance=s.sun.irradiance)
 
@@ -83,6 +96,8 @@ def main(argv):
     ap.add_argument("--height", type=int, default=180)
     ap.add_argument("--samples", type=int, default=16, help="Cycles samples")
     ap.add_argument("--engine", choices=("own", "cycles"), default="own")
+    ap.add_argument("--bounces", type=int, default=16, help="Cycles volume bounces")
+    ap.add_argument("--skies", help="comma-separated sky names to render (default: all)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.engine == "cycles":
@@ -91,14 +106,17 @@ def main(argv):
     skies = sorted((EXAMPLES / "genres").glob("*.toml"))
     if (EXAMPLES / "mixed_sky.toml").exists():
         skies.append(EXAMPLES / "mixed_sky.toml")
-    tiles = []
-    for sky_file in skies:
+    chosen = args.skies.split(",") if args.skies else [s.stem for s in skies]
+    unknown = set(chosen) - {s.stem for s in skies}
+    if unknown:
+        ap.error(f"unknown skies {sorted(unknown)} (known: {', '.join(s.stem for s in skies)})")
+    for sky_file in [s for s in skies if s.stem in chosen]:
         if args.engine == "own":
-            png = render_own(sky_file, args.out, args.width, args.height)
+            render_own(sky_file, args.out, args.width, args.height)
         else:
-            png = render_sky(sky_file, args.out, args.width, args.height, args.samples)
-        tiles.append((sky_file.stem, png))
+            render_sky(sky_file, args.out, args.width, args.height, args.samples, args.bounces)
         print(f"rendered {sky_file.stem}", flush=True)
+    tiles = [(s.stem, args.out / f"{s.stem}.png") for s in skies if (args.out / f"{s.stem}.png").exists()]
     assemble(tiles, args.out / "contact_sheet.png")
     print(f"wrote {args.out / 'contact_sheet.png'}")
 

@@ -39,20 +39,6 @@ def evaluation_seconds(obj, voxel_m):
     return time.perf_counter() - t0
 
 
-def add_ground(scene, albedo=0.1, size_m=400000.0):
-    """A grey ground plane for Cycles (the engine draws its own planet ground)."""
-    mesh = bpy.data.meshes.new("ground")
-    h = size_m / 2 / scene.unit_settings.scale_length
-    mesh.from_pydata([(-h, -h, 0), (h, -h, 0), (h, h, 0), (-h, h, 0)], [], [(0, 1, 2, 3)])
-    mat = bpy.data.materials.new("ground")
-    mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (albedo, albedo, albedo, 1)
-    mat.node_tree.nodes["Principled BSDF"].inputs["Roughness"].default_value = 1.0
-    mesh.materials.append(mat)
-    obj = bpy.data.objects.new("ground", mesh)
-    scene.collection.objects.link(obj)
-    return obj
-
-
 def render(scene, path, engine):
     scene.render.engine = engine
     scene.render.filepath = str(path)
@@ -119,7 +105,7 @@ def main(argv=None):
     bpy.data.objects.remove(next(o for o in scene.objects if o.type == "LIGHT"))   # the matched sun replaces it
     bpy.ops.multigenre.setup_world()
     timings["engine_render_s"] = render(scene, out / "engine.png", "MULTIGENRE_SKY")
-    add_ground(scene)
+    br.add_ground(scene)
     scene.cycles.device, scene.cycles.samples = "CPU", args.samples
     scene.cycles.volume_bounces, scene.cycles.max_bounces = 16, 16
     timings["cycles_render_s"] = render(scene, out / "cycles.png", "CYCLES")
