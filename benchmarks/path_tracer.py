@@ -12,12 +12,38 @@ cycles_clouds.py compares it with Cycles with the paths cut at Cycles' bounces.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
 BLOCK = 8                       # voxels per majorant block, along each axis
 ROULETTE_BELOW = 1e-3           # the sun's transmittance under which ratio tracking plays Russian roulette
+
+
+class Medium(NamedTuple):
+    """The density (1/m) on a grid padded with a layer of zeros, at voxel centres origin + voxel * index, and its
+    majorant per BLOCK^3 voxels."""
+    density: np.ndarray
+    majorant: np.ndarray
+    origin: np.ndarray
+    voxel: float
+
+
+class View(NamedTuple):
+    """A pinhole camera at eye looking down -z of rotation (world from camera); scale: sensor width / focal."""
+    eye: np.ndarray
+    rotation: np.ndarray
+    scale: float
+    width: int
+    height: int
+
+
+class Light(NamedTuple):
+    """A sun of unit irradiance towards sun (unit vector) within its angular radius; Henyey-Greenstein g."""
+    sun: np.ndarray
+    sun_cos_radius: float
+    g: float
 
 
 @njit(cache=True, inline="always")
@@ -48,11 +74,12 @@ def _sigma(grid: np.ndarray, px: float, py: float, pz: float) -> float:
 
 
 @njit(cache=True)
-def _track(grid: np.ndarray, majorant: np.ndarray, voxel: float, px: float, py: float, pz: float,
-           dx: float, dy: float, dz: float, state: np.uint64, ratio: bool) -> tuple[float, float, np.uint64]:
+def _track(medium: Medium, px: float, py: float, pz: float, dx: float, dy: float, dz: float, state: np.uint64,
+           ratio: bool) -> tuple[float, float, np.uint64]:
     """From index point p along the world direction d: delta tracking (ratio False) gives the distance (m) to the
     first collision, inf if the ray leaves the grid; ratio tracking (ratio True) gives the transmittance to the
     grid's edge.  Returns (distance, transmittance, state)."""
+    grid, majorant, voxel = medium.density, medium.majorant, medium.voxel
     nx, ny, nz = grid.shape
     hi = (nx - 1.0, ny - 1.0, nz - 1.0)
     d = (dx, dy, dz)
@@ -145,9 +172,11 @@ def _around(dx: float, dy: float, dz: float, cos_t: float, phi: float) -> tuple[
 
 
 @njit(cache=True, parallel=True)
-def _render(grid: np.ndarray, majorant: np.ndarray, origin: np.ndarray, voxel: float, eye: np.ndarray,
-            rotation: np.ndarray, scale: float, width: int, height: int, sun: np.ndarray, sun_cos_radius: float,
-            g: float, samples: int, max_vertices: int, seed: int, out: np.ndarray) -> None:
+def _render(medium: Medium, view: View, light: Light, samples: int, max_vertices: int, seed: int,
+            out: np.ndarray) -> None:
+    origin, voxel = medium.origin, medium.voxel
+    eye, rotation, scale, width, height = view
+    sun, sun_cos_radius, g = light
     for pixel in prange(width * height):
         i, j = pixel % width, pixel // width
         # Each pixel's sequence starts at a scrambled place: starts a multiple of the step apart would make
@@ -165,14 +194,14 @@ def _render(grid: np.ndarray, majorant: np.ndarray, origin: np.ndarray, voxel: f
             dx, dy, dz = dx / n, dy / n, dz / n
             px, py, pz = (eye[0] - origin[0]) / voxel, (eye[1] - origin[1]) / voxel, (eye[2] - origin[2]) / voxel
             for _vertex in range(max_vertices):
-                t, _, state = _track(grid, majorant, voxel, px, py, pz, dx, dy, dz, state, False)
+                t, _, state = _track(medium, px, py, pz, dx, dy, dz, state, False)
                 if t == math.inf:
                     break
                 px, py, pz = px + t / voxel * dx, py + t / voxel * dy, pz + t / voxel * dz
                 state, a = _random(state)
                 state, b = _random(state)
                 sx, sy, sz = _around(sun[0], sun[1], sun[2], 1.0 - a * (1.0 - sun_cos_radius), 2.0 * math.pi * b)
-                _, through, state = _track(grid, majorant, voxel, px, py, pz, sx, sy, sz, state, True)
+                _, through, state = _track(medium, px, py, pz, sx, sy, sz, state, True)
                 total += _hg(dx * sx + dy * sy + dz * sz, g) * through
                 state, a = _random(state)
                 state, b = _random(state)
@@ -206,8 +235,8 @@ def render(density: np.ndarray, origin: np.ndarray, voxel: float, eye: np.ndarra
     grid[1:-1, 1:-1, 1:-1] = density
     out = np.zeros((height, width))
     vertices = 10 ** 9 if max_bounces is None else max_bounces + 1
-    _render(grid, majorants(grid), np.asarray(origin, float) - voxel, float(voxel), np.asarray(eye, float),
-            np.ascontiguousarray(rotation, float), float(scale), int(width), int(height),
-            np.asarray(sun_direction, float), math.cos(sun_angular_radius), float(g), int(samples), vertices,
-            int(seed), out)
+    medium = Medium(grid, majorants(grid), np.asarray(origin, float) - voxel, float(voxel))
+    view = View(np.asarray(eye, float), np.ascontiguousarray(rotation, float), float(scale), int(width), int(height))
+    light = Light(np.asarray(sun_direction, float), math.cos(sun_angular_radius), float(g))
+    _render(medium, view, light, int(samples), vertices, int(seed), out)
     return out
