@@ -416,16 +416,15 @@ def converged_reference(path: Path, grids: str, cam: R.Camera, light: str, cloud
     converged, seconds = path_traced(path, grids, cam, light, None, PATH_TRACER_SAMPLES, 1)
     capped, _ = path_traced(path, grids, cam, light, top, PATH_TRACER_SAMPLES // 4, 2)
     second, _ = path_traced(path, grids, cam, light, None, PATH_TRACER_SAMPLES // 4, 3)
-    mean = float(converged.mean(axis=2)[cloud].mean())
+    def cloud_mean(rgb: np.ndarray) -> float:
+        return float(rgb.mean(axis=2)[cloud].mean())
+    mean = cloud_mean(converged)
+    cycles_means = {b: cloud_mean(cycles(path, grids, cam, light, b, 64, 1)[0]) for b in (top, 1024)}
     info = {"mean": mean, "seconds": seconds, "samples": PATH_TRACER_SAMPLES,
             # Two renders of 1024 and 256 samples differ by sqrt(1 + 4) times the first's own noise.
             "noise": compare(second, converged, cloud)["rmse"] / np.sqrt(5.0),
-            "capped_against_cycles": float(capped.mean(axis=2)[cloud].mean()) / float(
-                cycles(path, grids, cam, light, top, 64, 1)[0].mean(axis=2)[cloud].mean()) - 1.0,
-            "cycles_against": {}}
-    for bounces in (top, 1024):
-        rgb, _ = cycles(path, grids, cam, light, bounces, 64, 1)
-        info["cycles_against"][str(bounces)] = float(rgb.mean(axis=2)[cloud].mean()) / mean - 1.0
+            "capped_against_cycles": cloud_mean(capped) / cycles_means[top] - 1.0,
+            "cycles_against": {str(b): m / mean - 1.0 for b, m in cycles_means.items()}}
     return converged, info
 
 
