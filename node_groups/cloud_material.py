@@ -87,6 +87,14 @@ def _ambient_emission(tree, scale, vol):
         node.location = (-600, -200 - 150 * n)
 
 
+def render_every_voxel(volume):
+    """Cycles leaves out of a volume's bounds every voxel under the Volume's Clipping, 0.001 by default, a
+    threshold for densities near 1.  sigma in 1/m is 1e-4 to 1e-3 in a cirrostratus, and smaller still where
+    two levels cross-fade: Cycles lost much of a thin sheet and drew dark lines along the levels' edges.  The
+    bake stores no empty voxel, so 0 keeps what it wrote and nothing more."""
+    volume.render.clipping = 0.0
+
+
 def drive_object_scale(obj, scene):
     """Scale a volume object written in metres into scene units, following the unit scale."""
     for axis in range(3):

@@ -87,6 +87,7 @@ def _show(scene, obj, vdb_path, sequence):
     """Point a Volume object at a file or a sequence, load it, give it the cloud material."""
     volume = obj.data
     volume.filepath = blend_path(vdb_path)
+    cloud_material.render_every_voxel(volume)
     volume.is_sequence = sequence is not None
     if sequence is not None:
         first, count = sequence
