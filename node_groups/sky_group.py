@@ -130,6 +130,9 @@ def build_sky_group(sky):
     tree.is_modifier = True
     g = Graph(tree, rows=8)
     d = sky.domain
+    # The object's own Volume, which the grids are stored into: a Volume the nodes make carries Blender's
+    # default render settings, and Cycles reads those (its Clipping, cloud_material.render_every_voxel).
+    own = g.input("Geometry", "GEOMETRY")
     voxel = g.input("Voxel Size", "FLOAT", d.voxel_size, 0.5, description="Voxel size in renders (m)")
     preview = g.input("Preview Voxel Size", "FLOAT", max(d.voxel_size, 4.0 * d.voxel_size), 0.5,
                       description="Voxel size in the viewport (m)")
@@ -172,7 +175,17 @@ def build_sky_group(sky):
     vol.inputs["Max"].default_value = tuple(o + (n - 0.5) * h for o, n in zip(d.origin, (nx, ny, nz)))
     g.set(vol.inputs["Voxel Size"], voxel)
     g.set(vol.inputs["Preview Voxel Size"], preview)
-    g.output("Geometry", "GEOMETRY", vol.outputs[0])
+    for name in ("density", "mu"):
+        get = g.node("GeometryNodeGetNamedGrid", data_type="FLOAT")
+        g.set(get.inputs["Volume"], vol.outputs[0])
+        get.inputs["Name"].default_value = name
+        get.inputs["Remove"].default_value = False
+        store = g.node("GeometryNodeStoreNamedGrid", data_type="FLOAT")
+        g.set(store.inputs["Volume"], own)
+        store.inputs["Name"].default_value = name
+        g.set(store.inputs["Grid"], get.outputs["Grid"])
+        own = store.outputs[0]
+    g.output("Geometry", "GEOMETRY", own)
     if sky.source is not None:
         tree[SKY_PROPERTY] = str(sky.source)
     return tree

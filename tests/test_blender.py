@@ -496,34 +496,46 @@ def test_a_file_saved_before_angle_units_opens_with_its_sun_and_time_lapse(tmp_p
 def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_path):
     """A cirrostratus' sigma (1/m) lies mostly under Cycles' default volume Clipping (0.001), which drops such
     voxels from the volume's bounds: seen straight up through the sheet (orthographic), Cycles' alpha must be the
-    columns' mean opacity 1 - exp(-tau) that the bake wrote (measured: 0.3407 against 0.3409; 0.267 at the
-    default clipping)."""
-    from addon.core import bundled, vdb
+    columns' mean opacity 1 - exp(-tau) that the bake wrote, for the baked sky and for the node sky (measured:
+    0.3407 against 0.3409; 0.267 at the default clipping, both)."""
+    from addon.core import vdb
     s = _setup(empty_scene, tmp_path)
     s.z_range = (6000.0, 8400.0)
     blender.ops.multigenre.add_genre(genre="cirrostratus")
     s.genres[0].coverage = 1.0
     assert blender.ops.multigenre.bake() == {"FINISHED"}
-    assert s.volume_object.data.render.clipping == 0.0
     grids, _ = vdb.read_dense(tmp_path / "sky.vdb", (32, 32, 48))
     sigma = grids["density"]
     assert np.mean(sigma[sigma > 0] < 1e-3) > 0.8     # the case: voxels under Cycles' default clipping
     opacity = 1.0 - np.exp(-sigma.sum(axis=2) * 50.0)[4:28, 4:28]       # the columns the camera sees
+    assert opacity.mean() > 0.1
+    _cycles_from_below(blender, empty_scene, tmp_path)
+    assert _render_alpha(blender, empty_scene).mean() == pytest.approx(opacity.mean(), rel=0.03)
+    s.volume_object.hide_render = True
+    assert blender.ops.multigenre.add_node_sky() == {"FINISHED"}
+    assert _render_alpha(blender, empty_scene).mean() == pytest.approx(opacity.mean(), rel=0.03)
+
+
+def _cycles_from_below(blender, scene, tmp_path):
+    """Cycles, 24 x 24 pixels of 50 m looking straight up from 100 m, a transparent film, RGBA EXR."""
     cam = blender.data.objects.new("Camera", blender.data.cameras.new("Camera"))
     cam.data.type, cam.data.ortho_scale, cam.data.clip_end = "ORTHO", 1200.0, 1e4
-    cam.location, cam.rotation_euler = (0.0, 0.0, 100.0), (math.pi, 0.0, 0.0)       # looking up
-    empty_scene.collection.objects.link(cam)
-    empty_scene.camera = cam
-    r, cy = empty_scene.render, empty_scene.cycles
+    cam.location, cam.rotation_euler = (0.0, 0.0, 100.0), (math.pi, 0.0, 0.0)
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    r, cy = scene.render, scene.cycles
     r.engine, r.film_transparent = "CYCLES", True
     r.resolution_x = r.resolution_y = 24
     r.resolution_percentage = 100
     cy.device, cy.samples, cy.use_denoising, cy.use_adaptive_sampling = "CPU", 32, False, False
     r.image_settings.file_format, r.image_settings.color_mode = "OPEN_EXR", "RGBA"
     r.filepath = str(tmp_path / "cycles.exr")
+
+
+def _render_alpha(blender, scene):
+    from addon.core import bundled
     blender.ops.render.render(write_still=True)
-    img = bundled.openimageio().ImageInput.open(str(tmp_path / "cycles.exr"))
+    img = bundled.openimageio().ImageInput.open(scene.render.filepath)
     alpha = np.asarray(img.read_image(0, 0, 0, 4, "float"))[..., 3]
     img.close()
-    assert opacity.mean() > 0.1
-    assert alpha.mean() == pytest.approx(opacity.mean(), rel=0.03)
+    return alpha

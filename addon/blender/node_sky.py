@@ -39,6 +39,7 @@ def create(scene, settings):
         scene.collection.objects.link(obj)
         cloud_material.drive_object_scale(obj, scene)
         settings.node_sky_object = obj
+    cloud_material.render_every_voxel(obj.data)         # the sky group stores its grids into this Volume
     mod = obj.modifiers.get(MODIFIER_NAME) or obj.modifiers.new(MODIFIER_NAME, "NODES")
     mod.node_group = tree
     drive_elapsed_time(obj, tree, scene)
