@@ -302,13 +302,17 @@ def _structure(tree):
 
 
 def test_the_shipped_library_is_what_the_builders_build(blender, groups):
+    from addon.core import sky as sky_mod
     sg = _module("sky_group")
+    ready = sg.build_sky_group(sky_mod.load(REPO / "examples" / "mixed_sky.toml"))       # the ready sky
+    built = {**{n: groups[n] for n in sg.block_names()}, ready.name: ready}
     with blender.data.libraries.load(str(REPO / "node_groups" / "multigenre_clouds.blend"), link=False) as (src, dst):
-        dst.node_groups = [n for n in src.node_groups if n in sg.block_names()]
+        dst.node_groups = [n for n in src.node_groups if n in built]
     shipped = {t.name.rsplit(".", 1)[0]: t for t in dst.node_groups}
-    assert set(shipped) == set(sg.block_names())
+    assert set(shipped) == set(built)
     for name, tree in shipped.items():
-        assert _structure(tree) == _structure(groups[name]), f"{name} is stale: run python3.11 dev.py assets"
+        assert _structure(tree) == _structure(built[name]), f"{name} is stale: run python3.11 dev.py assets"
+    blender.data.node_groups.remove(ready)
     for tree in dst.node_groups:
         blender.data.node_groups.remove(tree)
 
