@@ -516,16 +516,45 @@ def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_pa
     assert _render_alpha(blender, empty_scene).mean() == pytest.approx(opacity.mean(), rel=0.03)
 
 
-def _cycles_from_below(blender, scene, tmp_path):
-    """Cycles, 24 x 24 pixels of 50 m looking straight up from 100 m, a transparent film, RGBA EXR."""
+def test_cycles_renders_a_level_boundary_without_a_seam(blender, empty_scene, tmp_path):
+    """A cirrostratus with a level around its domain, seen straight up across the domain's west edge: Cycles'
+    opacity, strip by strip, is the two levels' summed optical depth as the files hold it (single columns measured
+    within 3.6 %, the noise; at the default clipping a 1.6 km one came out 20-33 % under it, and a line showed
+    where the levels
+    cross-fade)."""
+    from addon.core import vdb
+    s = _setup(empty_scene, tmp_path)
+    s.x_range = s.y_range = (-3200.0, 3200.0)
+    s.z_range, s.horizon_km = (6000.0, 8400.0), 6.4
+    blender.ops.multigenre.add_genre(genre="cirrostratus")
+    s.genres[0].coverage = 1.0
+    assert blender.ops.multigenre.bake() == {"FINISHED"}
+    x = -4000.0 + 50.0 * (np.arange(32) + 0.5)                      # the pixels' centres, 50 m apart
+    y = x + 3200.0
+    tau = 0.0
+    for name, h in (("sky.vdb", 50.0), ("sky.lod1.vdb", 100.0)):
+        column = vdb.read_dense(tmp_path / name, (128, 128, int(2400 / h)))[0]["density"].sum(axis=2) * h
+        centres = s.x_range[0] * h / 50.0 + h * (np.arange(128) + 0.5)          # level 1: twice the box
+        along_x = np.array([np.interp(x, centres, c, left=0.0, right=0.0) for c in column.T])    # (y, x)
+        tau = tau + np.array([np.interp(y, centres, c, left=0.0, right=0.0) for c in along_x.T])  # (x, y)
+    opacity = (1.0 - np.exp(-tau)).mean(axis=1)
+    assert opacity.min() > 0.1
+    _cycles_from_below(blender, empty_scene, tmp_path, centre=(-3200.0, 0.0), width=1600.0, pixels=32)
+    alpha = _render_alpha(blender, empty_scene).mean(axis=0)
+    pairs = alpha.reshape(16, 2).mean(axis=1) / opacity.reshape(16, 2).mean(axis=1)      # 100 m strips
+    assert np.abs(pairs - 1.0).max() < 0.05
+
+
+def _cycles_from_below(blender, scene, tmp_path, centre=(0.0, 0.0), width=1200.0, pixels=24):
+    """Cycles looking straight up from 100 m (orthographic, ``width`` m across), a transparent film, RGBA EXR."""
     cam = blender.data.objects.new("Camera", blender.data.cameras.new("Camera"))
-    cam.data.type, cam.data.ortho_scale, cam.data.clip_end = "ORTHO", 1200.0, 1e4
-    cam.location, cam.rotation_euler = (0.0, 0.0, 100.0), (math.pi, 0.0, 0.0)
+    cam.data.type, cam.data.ortho_scale, cam.data.clip_end = "ORTHO", width, 1e4
+    cam.location, cam.rotation_euler = (*centre, 100.0), (math.pi, 0.0, 0.0)
     scene.collection.objects.link(cam)
     scene.camera = cam
     r, cy = scene.render, scene.cycles
     r.engine, r.film_transparent = "CYCLES", True
-    r.resolution_x = r.resolution_y = 24
+    r.resolution_x = r.resolution_y = pixels
     r.resolution_percentage = 100
     cy.device, cy.samples, cy.use_denoising, cy.use_adaptive_sampling = "CPU", 32, False, False
     r.image_settings.file_format, r.image_settings.color_mode = "OPEN_EXR", "RGBA"
