@@ -65,7 +65,7 @@ PATH_TRACED = RESULTS / "path_tracer"
 G = 0.85
 WIDTH, HEIGHT = 128, 72
 LIGHTS = {"side": 90.0, "front": 180.0, "back": 0.0}     # sun azimuth from the camera's view direction (north)
-CYCLES_VERSION = 2
+CYCLES_VERSION = 3          # 3: every voxel in the volume's bounds (Clipping 0)
 PATH_TRACER_VERSION = 2
 PATH_TRACER_SAMPLES = 1024
 FITTED = ("cumulus_mediocris",)
@@ -198,6 +198,7 @@ def render_cycles(vdb_path: Path, c: R.Camera, light: str, bounces: int, samples
     scene = bpy.context.scene
     volume = bpy.data.volumes.new("clouds")
     volume.filepath = str(vdb_path)
+    volume.render.clipping = 0.0        # Cycles' default 0.001 (1/m here) left thin parts out (cloud_material)
     obj = bpy.data.objects.new("clouds", volume)
     scene.collection.objects.link(obj)
     mat = bpy.data.materials.new("cloud")
