@@ -117,7 +117,7 @@ def test_a_sheet_sky_with_levels_reaches_the_horizon_without_an_edge():
 
 @pytest.mark.parametrize("scattering", ["paper", "multiple"])
 def test_a_level_boundary_shows_no_seam(scattering):
-    """Looking down on the sheet across level 0's edge (x = 5 km, its band from 4.4 km): the radiance of the
+    """Looking down on the sheet across level 0's edge (x = 5 km, its band from 3.8 km): the radiance of the
     image's columns changes there no more than elsewhere.  The same view of the sheet baked without levels
     shows its edge (measured: a 6 % step in paper, 30 % in multiple, against under 1 % and 6 % elsewhere)."""
     steps = {}
@@ -131,7 +131,7 @@ def test_a_level_boundary_shows_no_seam(scattering):
         columns = columns.mean(axis=0)
         x = 5000.0 + (np.arange(95) + 1.0 - 48.0) / 96.0 * 0.72 * 20000.0      # between neighbouring columns
         step = np.abs(np.diff(columns)) / columns.mean()
-        band = (x > 4200.0) & (x < 5200.0)
+        band = (x > 3700.0) & (x < 5200.0)
         steps[horizon] = step[band].max(), step[~band].max()
     assert steps[0.0][0] > 2.0 * steps[0.0][1]                  # the edge, without levels
     assert steps[60.0][0] < steps[60.0][1], steps                # no seam with them
@@ -279,3 +279,26 @@ def test_every_genre_preset_reaches_the_horizon_without_an_edge(preset):
     assert band_step <= max(0.2 * edge_step, elsewhere), (band_step, edge_step, elsewhere)
     if below.size and above.size:
         assert below.mean() >= 0.5 * above.mean(), (below.mean(), above.mean())
+
+
+def test_a_small_domain_cross_fades_over_several_voxels():
+    """A 1.6 km domain of 50 m voxels has a band of 2 voxels by BLEND alone (1/8 of its half-width), which ends 2
+    voxels inside the edge, so the cross-fade was a step: the two levels' summed column optical depth dipped 25 %
+    and jumped 25 % between neighbouring 25 m samples there (measured).  With MIN_BAND_VOXELS (capped at half the
+    half-width, 8 voxels here) it changes by 4.5 % at most (level 0's own columns: under 0.5 % a sample)."""
+    sky = sky_mod.from_dict({"seed": 3, "genres": {"cirrostratus": {"coverage": 1.0}},
+                             "domain": {"x": [-800.0, 800.0], "y": [-800.0, 800.0], "z": [6000.0, 8400.0],
+                                        "voxel_size": 50.0, "horizon_km": 1.6}})
+    core = bake.bake(sky)
+    assert len(core.levels) == 1
+    x = -1200.0 + 25.0 * np.arange(33)                  # across the west edge, 25 m apart
+    tau = 0.0
+    for result in (core, core.levels[0][1]):
+        d = result.sky.domain
+        sigma, _ = result.dense()
+        column = sigma.sum(axis=2) * d.voxel_size
+        centres = d.x[0] + d.voxel_size * (np.arange(column.shape[0]) + 0.5)
+        ys = d.y[0] + d.voxel_size * (np.arange(column.shape[1]) + 0.5)
+        tau = tau + np.interp(x, centres, column[:, np.abs(ys) < 700.0].mean(axis=1), left=0.0, right=0.0)
+    assert tau[16:].min() > 0.2                         # the sheet, from the domain's edge inwards
+    assert np.abs(np.diff(tau[16:]) / tau[17:]).max() < 0.06, np.round(tau, 3)

@@ -6,9 +6,10 @@ fewer heights, so the bake's cost grows with the number of levels, the logarithm
 ``[domain] horizon_km`` asks for levels until the nearest edge is that far from the centre.
 
 Where two levels meet they are cross-faded over a band just inside the inner level's edge (BLEND of its smaller
-half-width): the inner level's sigma is multiplied by 1 - w and the outer level's by w, w rising from 0 to 1 across
-the band, so the sum the renderer reads has no seam; the outer level is 0 inside the band.  The last level fades
-out over its whole ring, so the sky thins out towards the horizon instead of ending at an edge.
+half-width, MIN_BAND_VOXELS of its voxels at least): the inner level's sigma is multiplied by 1 - w and the outer
+level's by w, w rising from 0 to 1 across the band, so the sum the renderer reads has no seam; the outer level is
+0 inside the band.  The last level fades out over its whole ring, so the sky thins out towards the horizon instead
+of ending at an edge.
 
 A coarse level cannot hold the noise's finest octaves: octaves with features under DETAIL of its voxel count as
 their mean (``Domain.detail_m``, read by ``layer.density``), and each voxel averages min(2^k, 8) heights (a box
@@ -33,6 +34,9 @@ if TYPE_CHECKING:
     from .sky import Sky
 
 BLEND = 0.125           # the band where two levels cross-fade, as a fraction of the inner level's half-width
+# ... and at least this many of the inner level's voxels: it ends 2 of them inside the edge, and the outer level's
+# voxels are twice as large, so a band of ~2 voxels (a domain ~32 voxels across) was a step in the summed clouds.
+MIN_BAND_VOXELS = 12.0     # every shipped sky (200 voxels across or more) has a wider band already
 DETAIL = 0.5            # a coarse level leaves out noise features under this fraction of its voxel
 MAX_LEVELS = 12
 REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
@@ -178,6 +182,13 @@ def _outside(x: float, y: float, x0: float, x1: float, y0: float, y1: float) -> 
     return max(abs(x - 0.5 * (x0 + x1)) - 0.5 * (x1 - x0), abs(y - 0.5 * (y0 + y1)) - 0.5 * (y1 - y0))
 
 
+@njit(inline="always", cache=True)
+def _band(fraction: float, half: float, voxel: float) -> float:
+    """The width of a fade inside a rectangle's edge: ``fraction`` of its half-width, MIN_BAND_VOXELS voxels at
+    least, half the half-width at most."""
+    return min(max(fraction * half, MIN_BAND_VOXELS * voxel), 0.5 * half)
+
+
 @njit(cache=True, _nrt=False)
 def weight(r: np.ndarray, x: float, y: float) -> float:
     """The weight of a level's clouds (and light) at (x, y): it fades in across the band inside the level it
@@ -185,10 +196,10 @@ def weight(r: np.ndarray, x: float, y: float) -> float:
     last voxel centres, so they are wholly faded by then."""
     w = 1.0
     if r[HAS_INNER] > 0.0:
-        band = BLEND * 0.5 * min(r[INNER_X1] - r[INNER_X0], r[INNER_Y1] - r[INNER_Y0])
+        band = _band(BLEND, 0.5 * min(r[INNER_X1] - r[INNER_X0], r[INNER_Y1] - r[INNER_Y0]), r[INNER_VOXEL])
         w *= _ramp(_outside(x, y, r[INNER_X0], r[INNER_X1], r[INNER_Y0], r[INNER_Y1]), -band, -2.0 * r[INNER_VOXEL])
     if r[FADE_OUT] > 0.0:
-        band = r[FADE_OUT] * 0.5 * min(r[X1] - r[X0], r[Y1] - r[Y0])
+        band = _band(r[FADE_OUT], 0.5 * min(r[X1] - r[X0], r[Y1] - r[Y0]), r[VOXEL])
         w *= 1.0 - _ramp(_outside(x, y, r[X0], r[X1], r[Y0], r[Y1]), -band, -2.0 * r[VOXEL])
     return w
 
