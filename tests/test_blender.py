@@ -519,8 +519,8 @@ def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_pa
 def test_cycles_renders_a_level_boundary_without_a_seam(blender, empty_scene, tmp_path):
     """A cirrostratus with a level around its domain, seen straight up across the domain's west edge: Cycles'
     opacity, strip by strip, is the two levels' summed optical depth as the files hold it (single columns measured
-    within 3.6 %, the noise; at the default clipping a 1.6 km sky of this kind came out 20-33 % under it, and a
-    line showed where the levels cross-fade)."""
+    within 3.6 % with an 8-voxel band, the 32 samples' noise; at the default clipping a 1.6 km sky of this kind
+    came out 20-33 % under it, and a line showed where the levels cross-fade)."""
     from addon.core import vdb
     s = _setup(empty_scene, tmp_path)
     s.x_range = s.y_range = (-3200.0, 3200.0)

@@ -119,7 +119,8 @@ def test_a_sheet_sky_with_levels_reaches_the_horizon_without_an_edge():
 def test_a_level_boundary_shows_no_seam(scattering):
     """Looking down on the sheet across level 0's edge (x = 5 km, its band from 3.8 km): the radiance of the
     image's columns changes there no more than elsewhere.  The same view of the sheet baked without levels
-    shows its edge (measured: a 6 % step in paper, 30 % in multiple, against under 1 % and 6 % elsewhere)."""
+    shows its edge (measured: a 7 % step in paper, 33 % in multiple, against under 1 % and 7 % elsewhere; with
+    levels 0.3 % and 2.8 % there, against 1.3 % and 3.6 % elsewhere)."""
     steps = {}
     for horizon in (0.0, 60.0):
         scene = from_sky.scene(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": horizon}}))
