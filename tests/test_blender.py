@@ -496,17 +496,18 @@ def test_a_file_saved_before_angle_units_opens_with_its_sun_and_time_lapse(tmp_p
 def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_path):
     """A cirrostratus' sigma (1/m) lies mostly under Cycles' default volume Clipping (0.001), which drops such
     voxels from the volume's bounds: seen straight up through the sheet (orthographic), Cycles' alpha must be the
-    columns' mean opacity 1 - exp(-tau) that the bake wrote, for the baked sky and for the node sky (measured:
-    0.3407 against 0.3409; 0.267 at the default clipping, both)."""
+    columns' mean opacity 1 - exp(-tau) that the bake wrote, for the baked sky and for the node sky (measured at
+    full density, 84 % of the voxels under 0.001: 0.3407 against 0.3409; 0.267 at the default clipping, both).
+    The scene's seed and the genre's density are set: earlier tests leave theirs in the scene."""
     from addon.core import vdb
     s = _setup(empty_scene, tmp_path)
-    s.z_range = (6000.0, 8400.0)
+    s.z_range, s.seed = (6000.0, 8400.0), 0
     blender.ops.multigenre.add_genre(genre="cirrostratus")
-    s.genres[0].coverage = 1.0
+    s.genres[0].coverage, s.genres[0].density = 1.0, 0.5
     assert blender.ops.multigenre.bake() == {"FINISHED"}
     grids, _ = vdb.read_dense(tmp_path / "sky.vdb", (32, 32, 48))
     sigma = grids["density"]
-    assert np.mean(sigma[sigma > 0] < 1e-3) > 0.8     # the case: voxels under Cycles' default clipping
+    assert 0.0 < sigma.max() < 1e-3                    # the case: every voxel under Cycles' default clipping
     opacity = 1.0 - np.exp(-sigma.sum(axis=2) * 50.0)[4:28, 4:28]       # the columns the camera sees
     assert opacity.mean() > 0.1
     _cycles_from_below(blender, empty_scene, tmp_path)
@@ -524,7 +525,7 @@ def test_cycles_renders_a_level_boundary_without_a_seam(blender, empty_scene, tm
     from addon.core import vdb
     s = _setup(empty_scene, tmp_path)
     s.x_range = s.y_range = (-3200.0, 3200.0)
-    s.z_range, s.horizon_km = (6000.0, 8400.0), 6.4
+    s.z_range, s.horizon_km, s.seed = (6000.0, 8400.0), 6.4, 0
     blender.ops.multigenre.add_genre(genre="cirrostratus")
     s.genres[0].coverage = 1.0
     assert blender.ops.multigenre.bake() == {"FINISHED"}
