@@ -493,7 +493,7 @@ def test_a_file_saved_before_angle_units_opens_with_its_sun_and_time_lapse(tmp_p
     assert [float(v) for v in lines["NEW"].split()] == pytest.approx([10.0, 35.0])
 
 
-def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_path):
+def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_path, cycles_from_below):
     """A cirrostratus' sigma (1/m) lies mostly under Cycles' default volume Clipping (0.001), which drops such
     voxels from the volume's bounds: seen straight up through the sheet (orthographic), Cycles' alpha must be the
     columns' mean opacity 1 - exp(-tau) that the bake wrote, for the baked sky and for the node sky (measured at
@@ -510,14 +510,14 @@ def test_cycles_renders_every_voxel_of_a_thin_sheet(blender, empty_scene, tmp_pa
     assert 0.0 < sigma.max() < 1e-3                    # the case: every voxel under Cycles' default clipping
     opacity = 1.0 - np.exp(-sigma.sum(axis=2) * 50.0)[4:28, 4:28]       # the columns the camera sees
     assert opacity.mean() > 0.1
-    _cycles_from_below(blender, empty_scene, tmp_path)
+    cycles_from_below()
     assert _render_alpha(blender, empty_scene).mean() == pytest.approx(opacity.mean(), rel=0.03)
     s.volume_object.hide_render = True
     assert blender.ops.multigenre.add_node_sky() == {"FINISHED"}
     assert _render_alpha(blender, empty_scene).mean() == pytest.approx(opacity.mean(), rel=0.03)
 
 
-def test_cycles_renders_a_level_boundary_without_a_seam(blender, empty_scene, tmp_path):
+def test_cycles_renders_a_level_boundary_without_a_seam(blender, empty_scene, tmp_path, cycles_from_below):
     """A cirrostratus with a level around its domain, seen straight up across the domain's west edge: Cycles'
     opacity, strip by strip, is the two levels' summed optical depth as the files hold it (single columns measured
     within 3.6 % with an 8-voxel band, the 32 samples' noise; at the default clipping a 1.6 km sky of this kind
@@ -539,26 +539,38 @@ def test_cycles_renders_a_level_boundary_without_a_seam(blender, empty_scene, tm
         tau = tau + np.array([np.interp(y, centres, c, left=0.0, right=0.0) for c in along_x.T])  # (x, y)
     opacity = (1.0 - np.exp(-tau)).mean(axis=1)
     assert opacity.min() > 0.1
-    _cycles_from_below(blender, empty_scene, tmp_path, centre=(-3200.0, 0.0), width=1600.0, pixels=32)
+    cycles_from_below(centre=(-3200.0, 0.0), width=1600.0, pixels=32)
     alpha = _render_alpha(blender, empty_scene).mean(axis=0)
     pairs = alpha.reshape(16, 2).mean(axis=1) / opacity.reshape(16, 2).mean(axis=1)      # 100 m strips
     assert np.abs(pairs - 1.0).max() < 0.05
 
 
-def _cycles_from_below(blender, scene, tmp_path, centre=(0.0, 0.0), width=1200.0, pixels=24):
-    """Cycles looking straight up from 100 m (orthographic, ``width`` m across), a transparent film, RGBA EXR."""
-    cam = blender.data.objects.new("Camera", blender.data.cameras.new("Camera"))
-    cam.data.type, cam.data.ortho_scale, cam.data.clip_end = "ORTHO", width, 1e4
-    cam.location, cam.rotation_euler = (*centre, 100.0), (math.pi, 0.0, 0.0)
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-    r, cy = scene.render, scene.cycles
-    r.engine, r.film_transparent = "CYCLES", True
-    r.resolution_x = r.resolution_y = pixels
-    r.resolution_percentage = 100
-    cy.device, cy.samples, cy.use_denoising, cy.use_adaptive_sampling = "CPU", 32, False, False
-    r.image_settings.file_format, r.image_settings.color_mode = "OPEN_EXR", "RGBA"
-    r.filepath = str(tmp_path / "cycles.exr")
+@pytest.fixture
+def cycles_from_below(blender, empty_scene, tmp_path):
+    """Cycles looking straight up from 100 m (orthographic, a transparent film, RGBA EXR): call it with the view's
+    centre, width (m) and pixels; the scene's render settings and sky seed are put back afterwards (later tests
+    render and bake in this scene: one of them saw no cloud with another seed)."""
+    r, cy, sky = empty_scene.render, empty_scene.cycles, empty_scene.multigenre_sky
+    saved = (sky.seed, r.engine, r.film_transparent, r.resolution_x, r.resolution_y, r.resolution_percentage,
+             r.filepath, r.image_settings.file_format, r.image_settings.color_mode, cy.device, cy.samples,
+             cy.use_denoising, cy.use_adaptive_sampling, empty_scene.camera)
+
+    def set_up(centre=(0.0, 0.0), width=1200.0, pixels=24):
+        cam = blender.data.objects.new("Camera", blender.data.cameras.new("Camera"))
+        cam.data.type, cam.data.ortho_scale, cam.data.clip_end = "ORTHO", width, 1e4
+        cam.location, cam.rotation_euler = (*centre, 100.0), (math.pi, 0.0, 0.0)
+        empty_scene.collection.objects.link(cam)
+        empty_scene.camera = cam
+        r.engine, r.film_transparent = "CYCLES", True
+        r.resolution_x = r.resolution_y = pixels
+        r.resolution_percentage = 100
+        cy.device, cy.samples, cy.use_denoising, cy.use_adaptive_sampling = "CPU", 32, False, False
+        r.image_settings.file_format, r.image_settings.color_mode = "OPEN_EXR", "RGBA"
+        r.filepath = str(tmp_path / "cycles.exr")
+    yield set_up
+    (sky.seed, r.engine, r.film_transparent, r.resolution_x, r.resolution_y, r.resolution_percentage,
+     r.filepath, r.image_settings.file_format, r.image_settings.color_mode, cy.device, cy.samples,
+     cy.use_denoising, cy.use_adaptive_sampling, empty_scene.camera) = saved
 
 
 def _render_alpha(blender, scene):
