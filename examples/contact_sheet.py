@@ -45,10 +45,8 @@ def render_sky(sky_file, out_dir, width, height, samples, bounces):
     scene.render.engine = "CYCLES"
     scene.cycles.device, scene.cycles.samples = "CPU", samples
     scene.cycles.volume_bounces = scene.cycles.max_bounces = bounces
-    png = out_dir / f"{sky_file.stem}.png"
-    scene.render.filepath = str(png)
+    scene.render.filepath = str(out_dir / f"{sky_file.stem}.png")
     bpy.ops.render.render(write_still=True)
-    return png
 
 
 def camera_for(base, top, x_range, y_range):
@@ -67,7 +65,7 @@ def render_own(sky_file, out_dir, width, height):
     scene = from_sky.scene(s)
     scene.camera = renderer.Camera.look_at(position, target, focal_mm=FOCAL_MM)
     out = renderer.render(scene, from_sky.settings(s, quality="default"), width, height)
-    return image.write(out, out_dir / f"{sky_file.stem}.png", irradiance=s.sun.irradiance)
+    image.write(out, out_dir / f"{sky_file.stem}.png", irradiance=s.sun.irradiance)
 
 
 def layer_top(g):
