@@ -17,7 +17,7 @@ from benchmarks import scattering as bench
 from benchmarks.plane_parallel import slab_radiance
 
 HG = ph.Phase("henyey_greenstein", g=0.85)
-PRESET = {"light_cell_voxels": 4.0, "light_max_mcells": 0.2, "light_photons_m": 0.2}
+PRESET = {"light_cell_voxels": 4.0, "light_max_mcells": 0.2, "light_photons_m": 0.2, "light_deep_paths": 1.0}
 
 
 def small_slab(tau, voxel=50.0):
@@ -51,6 +51,26 @@ def test_the_light_solve_is_finite_non_negative_and_grows_with_the_ground_albedo
         assert np.isfinite(f.ground).all() and f.ground.min() >= 0.0
     means = [f.values[..., 0].mean() for f in fields]
     assert means[0] < means[1] < means[2]
+
+
+def test_deep_cells_lie_three_transport_mean_free_paths_inside_a_cloud():
+    # A slab of 40 cells of 50 m, sigma 0.02 1/m, g = 0.85: a transport mean free path of 333 m, 6.7 cells.  A
+    # cell is deep when a cube of r cells each way about it, r cells (r * 50 m) and more from any point of the
+    # cell to its faces, fits in the slab with r * 50 m >= 3 of them (1000 m): 20 cells from each face, so none
+    # in a slab of 40.
+    sigma = np.zeros((60, 60, 100))
+    sigma[:, :, 10:50] = 0.02
+    assert not LS.deep_cells(sigma, 50.0, 0.85, 3.0, reach=32).any()
+    # 80 cells thick: cells 20 to 59 of it are deep, the same across the slab but for 20 cells at the grid's
+    # sides (outside the grid counts as clear air).
+    sigma[:, :, 10:90] = 0.02
+    deep = LS.deep_cells(sigma, 50.0, 0.85, 3.0, reach=32)
+    assert np.flatnonzero(deep[30, 30]).tolist() == list(range(10 + 20, 90 - 20))
+    assert deep[20:40, 20:40].all(axis=(0, 1)).tolist() == deep[30, 30].tolist()
+    assert not deep[:20].any() and not deep[40:].any()
+    # Within its reach only: a cube of 16 cells each way cannot show 1000 m of a thin cloud.
+    assert not LS.deep_cells(sigma, 50.0, 0.85, 3.0, reach=16).any()
+    assert LS.deep_cells(sigma, 50.0, 0.85, 0.0).all()         # draft's 0: the similar medium anywhere
 
 
 def test_the_filter_keeps_a_lit_face_and_smooths_the_phase_functions_noise():

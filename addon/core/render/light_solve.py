@@ -44,9 +44,16 @@ BATCH = 4096                    # photons per batch; each batch has its own rand
 # workers with one thread each render what a 16-thread workstation renders, bit for bit.
 LANES = 16
 MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are capped (a safeguard, never reached)
-# After this many scatterings a photon's direction has forgotten where it came from (g^30 < 0.01 for g = 0.85),
-# and it goes on in the similar medium of the diffusion regime: sigma (1 - g), isotropic, which has the same
-# transport mean free path at a (1 - g)-th of the collisions (van de Hulst's similarity relation).
+# Deep in a cloud, after this many scatterings there in a row, a photon's direction has forgotten where it came
+# from (g^30 < 0.01 for g = 0.85), and it goes on in the similar medium of the diffusion regime: sigma (1 - g),
+# isotropic, which has the same transport mean free path at a (1 - g)-th of the collisions (van de Hulst's
+# similarity relation), until it scatters outside the deep part.
+# Deep: the quality preset's light_deep_paths transport mean free paths (1 / (sigma (1 - g))) from the cloud's
+# thin parts at least (LightGrid.deep).  Near a face the similar medium's isotropic steps misplace the light that
+# leaves the cloud: switched on after 30 scatterings anywhere, slabs of optical depth 16 and 64 reflected 7 % too
+# little, 1-3 % with it only a transport mean free path deep (README, Multiple scattering).  Counting the
+# scatterings in a row keeps a photon that enters the deep part from losing its direction there at once (which
+# turned a slab's light back up).
 SIMILARITY_ORDER = 30
 # The tally weighs a photon's path by the cloud's phase function averaged over a cone of this radius about the
 # direction to the camera (degrees), which blurs the scattered light's directions by as much.  A droplet's
@@ -68,6 +75,7 @@ class LightGrid(NamedTuple):
     parallel kernels take it."""
     sigma: np.ndarray           # (nx, ny, nz) mean scattering coefficient, 1/m
     empty: np.ndarray           # (nx, ny, nz) int16: cells to the nearest cell with sigma > 0 (Chebyshev, capped)
+    deep: np.ndarray            # (nx, ny, nz) bool: light_deep_paths from the cloud's thin parts (deep_cells)
     origin: np.ndarray          # (3,)
     cell: float
     albedo: np.ndarray          # (3,) the ground's
@@ -294,11 +302,9 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
     ox, oy, oz = grid.origin[0], grid.origin[1], grid.origin[2]
     w0, w1, w2 = w
     start = max(w0, w1, w2)
-    g, scale = grid.g, 1.0
+    scale, run = 1.0, 0         # run: the scatterings in a row in deep cells
     cloud_light = False
     for order in range(MAX_EVENTS):
-        if order == SIMILARITY_ORDER:
-            g, scale = 0.0, 1.0 - grid.g
         state, xi = _uniform(state)
         remaining = -math.log(xi) / scale       # optical distance (of the unscaled medium) to the next collision
         i, j, k = _cell_of(grid, x, y, z)
@@ -369,10 +375,14 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             state, u = _uniform(state)
             state, v = _uniform(state)
             dx, dy, dz = _turn(0.0, 0.0, 1.0, math.sqrt(u), 2.0 * math.pi * v)
+            scale, run = 1.0, 0
         else:
+            run = run + 1 if grid.deep[i, j, k] else 0
+            similar = run >= SIMILARITY_ORDER
+            scale = 1.0 - grid.g if similar else 1.0
             state, u = _uniform(state)
             state, v = _uniform(state)
-            dx, dy, dz = _turn(dx, dy, dz, hg_cos(g, u), 2.0 * math.pi * v)
+            dx, dy, dz = _turn(dx, dy, dz, hg_cos(0.0 if similar else grid.g, u), 2.0 * math.pi * v)
             cloud_light = grid.air
         scattered = True
     return state
@@ -471,7 +481,8 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     nx, ny, nz = (int(n) for n in dims)
     sigma = np.zeros((nx, ny, nz))
     coarse_sigma(sigma, lo, cell, int(min(2, max(1, math.ceil(cell / min_voxel)))), clouds, model)
-    grid = LightGrid(sigma, empty_distance(sigma), lo, cell, np.asarray(albedo, float), float(g),
+    deep = deep_cells(sigma, cell, g, float(preset["light_deep_paths"]))
+    grid = LightGrid(sigma, empty_distance(sigma), deep, lo, cell, np.asarray(albedo, float), float(g),
                      np.asarray(camera, float), _view_phase(phase), air)
     tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
     air_tally = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
@@ -529,6 +540,32 @@ def filtered(tally: np.ndarray) -> np.ndarray:
     light, fluence = tally[..., LIGHT:FLUENCE], tally[..., FLUENCE:FLUENCE + 1]
     ratio = smooth(light, 3, passes=1) / np.maximum(smooth(fluence, 3, passes=1), np.float32(1e-30))
     return np.ascontiguousarray(fluence * ratio, np.float32)
+
+
+def deep_cells(sigma: np.ndarray, cell: float, g: float, paths: float, reach: int = 16) -> np.ndarray:
+    """Per cell, whether a cube of r cells each way about it (r up to ``reach``) lies in the cloud with its least
+    sigma putting its faces ``paths`` transport mean free paths or more from every point of the cell (r cells away
+    at least); every cell for ``paths`` 0."""
+    if paths <= 0.0:
+        return np.ones(sigma.shape, bool)
+    deep = np.zeros(sigma.shape, bool)
+    least = sigma.astype(np.float32)
+    for r in range(1, reach + 1):
+        least = _eroded(least)
+        deep |= least * np.float32(r * cell * (1.0 - g)) >= paths
+    return deep
+
+
+def _eroded(field: np.ndarray) -> np.ndarray:
+    """The least value over each cell's 3 x 3 x 3 cube (0 beyond the grid's edges)."""
+    out = field.copy()
+    for axis in range(3):
+        o = np.moveaxis(out, axis, 0)
+        lower, upper = o[:-1].copy(), o[1:].copy()
+        o[1:] = np.minimum(o[1:], lower)
+        o[:-1] = np.minimum(o[:-1], upper)
+        o[0] = o[-1] = 0.0
+    return out
 
 
 def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:

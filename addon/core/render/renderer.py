@@ -339,7 +339,8 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     key = (tuple(map(id, scene.volumes)), model is None, tuple(camera), ground_z,
            *(tuple(np.asarray(a, float)) for a in (lighting.sun_direction, lighting.l_sun_cl, sky_irradiance, albedo)),
            p.kind, tuple(p.params), p.values.tobytes(),
-           tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m")), settings.atmosphere)
+           tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m",
+                                     "light_deep_paths")), settings.atmosphere)
     # One solve per level of detail, at the level's cells over its rectangle and around it (levels.reach), through
     # all the clouds; one solve over the clouds' box for a sky without levels.
     places = scene.levels or [levels.WHOLE]
