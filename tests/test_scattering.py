@@ -150,16 +150,17 @@ def _cached_reference():
     return data["scenes"]
 
 
-@pytest.mark.parametrize("tau,elevation", [(1.0, 45.0), (4.0, 45.0), (16.0, 45.0), (16.0, 80.0)])
+@pytest.mark.parametrize("tau,elevation", [(1.0, 45.0), (4.0, 45.0), (16.0, 45.0), (16.0, 80.0), (64.0, 80.0)])
 @pytest.mark.parametrize("below", [False, True], ids=["reflected", "transmitted"])
 def test_multiple_scattering_slabs_against_the_cached_reference(tau, elevation, below):
     reference = _cached_reference()[bench.key(tau, elevation, below)]["radiance"]
-    # A quarter of the default preset's photons (measured: -9.2 % to -0.9 % on these cases, against -8.0 % to
-    # -0.6 % with all of them, in under half the time).
+    # A quarter of the default preset's photons, 8 x 8 pixels: measured -3.7 % to +3.4 % on these cases (the
+    # render is the same on any machine: a fixed seed, lanes independent of the threads).  With the similar
+    # medium anywhere (light_deep_paths 0) the reflected light of tau 16 and 64 at 80 deg was -5.7 % and -7.0 %.
     value, _, _ = bench.engine(tau, elevation, below, "multiple", "default", size=8, photons_m=0.5)
     paper, _, _ = bench.engine(tau, elevation, below, "paper", "default", size=8)
-    # Measured in benchmarks/scattering.py; these bounds are what the model reaches, not the 3 %.
-    assert value == pytest.approx(reference, rel=0.2)
+    # These bounds are what the model reaches, not the 3 % (benchmarks/scattering.py).
+    assert value == pytest.approx(reference, rel=0.06)
     assert abs(value / reference - 1.0) < abs(paper / reference - 1.0)
 
 

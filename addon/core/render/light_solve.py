@@ -51,9 +51,8 @@ MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are cap
 # Deep: the quality preset's light_deep_paths transport mean free paths (1 / (sigma (1 - g))) from the cloud's
 # thin parts at least (LightGrid.deep).  Near a face the similar medium's isotropic steps misplace the light that
 # leaves the cloud: switched on after 30 scatterings anywhere, slabs of optical depth 16 and 64 reflected 7 % too
-# little, 1-3 % with it only a transport mean free path deep (README, Multiple scattering).  Counting the
-# scatterings in a row keeps a photon that enters the deep part from losing its direction there at once (which
-# turned a slab's light back up).
+# little (README, Multiple scattering).  Counting the scatterings in a row keeps a photon that enters the deep part
+# from losing its direction there at once.
 SIMILARITY_ORDER = 30
 # The tally weighs a photon's path by the cloud's phase function averaged over a cone of this radius about the
 # direction to the camera (degrees), which blurs the scattered light's directions by as much.  A droplet's
@@ -302,7 +301,8 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
     ox, oy, oz = grid.origin[0], grid.origin[1], grid.origin[2]
     w0, w1, w2 = w
     start = max(w0, w1, w2)
-    scale, run = 1.0, 0         # run: the scatterings in a row in deep cells
+    # run: the scatterings in a row in deep cells; similar: the flight under way is in the similar medium
+    scale, run, similar = 1.0, 0, False
     cloud_light = False
     for order in range(MAX_EVENTS):
         state, xi = _uniform(state)
@@ -375,14 +375,16 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
             state, u = _uniform(state)
             state, v = _uniform(state)
             dx, dy, dz = _turn(0.0, 0.0, 1.0, math.sqrt(u), 2.0 * math.pi * v)
-            scale, run = 1.0, 0
+            scale, run, similar = 1.0, 0, False
         else:
-            run = run + 1 if grid.deep[i, j, k] else 0
-            similar = run >= SIMILARITY_ORDER
-            scale = 1.0 - grid.g if similar else 1.0
+            # Scattered by the phase function of the medium it came through, so that switching keeps how far a
+            # photon goes on in its direction on average (g l_tr either way).
             state, u = _uniform(state)
             state, v = _uniform(state)
             dx, dy, dz = _turn(dx, dy, dz, hg_cos(0.0 if similar else grid.g, u), 2.0 * math.pi * v)
+            run = run + 1 if grid.deep[i, j, k] else 0
+            similar = run >= SIMILARITY_ORDER
+            scale = 1.0 - grid.g if similar else 1.0
             cloud_light = grid.air
         scattered = True
     return state
