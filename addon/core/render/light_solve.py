@@ -304,7 +304,7 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
     # run: the scatterings in a row in deep cells; similar: the flight under way is in the similar medium
     scale, run, similar = 1.0, 0, False
     cloud_light = False
-    for order in range(MAX_EVENTS):
+    for _ in range(MAX_EVENTS):
         state, xi = _uniform(state)
         remaining = -math.log(xi) / scale       # optical distance (of the unscaled medium) to the next collision
         i, j, k = _cell_of(grid, x, y, z)
@@ -551,23 +551,34 @@ def deep_cells(sigma: np.ndarray, cell: float, g: float, paths: float, reach: in
     if paths <= 0.0:
         return np.ones(sigma.shape, bool)
     deep = np.zeros(sigma.shape, bool)
-    least = sigma.astype(np.float32)
+    least, eroded = sigma.astype(np.float32), np.empty(sigma.shape, np.float32)
+    path_per_cell = cell * (1.0 - g)
     for r in range(1, reach + 1):
-        least = _eroded(least)
-        deep |= least * np.float32(r * cell * (1.0 - g)) >= paths
+        _eroded(least, eroded)
+        least, eroded = eroded, least
+        if float(least.max()) * reach * path_per_cell < paths:     # no cube this size or larger can be deep
+            break
+        deep |= least * np.float32(r * path_per_cell) >= paths
     return deep
 
 
-def _eroded(field: np.ndarray) -> np.ndarray:
-    """The least value over each cell's 3 x 3 x 3 cube (0 beyond the grid's edges)."""
-    out = field.copy()
-    for axis in range(3):
-        o = np.moveaxis(out, axis, 0)
-        lower, upper = o[:-1].copy(), o[1:].copy()
-        o[1:] = np.minimum(o[1:], lower)
-        o[:-1] = np.minimum(o[:-1], upper)
-        o[0] = o[-1] = 0.0
-    return out
+@njit(parallel=True, cache=True)
+def _eroded(field: np.ndarray, out: np.ndarray) -> None:
+    """out: the least value of field over each cell's 3 x 3 x 3 cube, 0 in the grid's outermost cells (the clear
+    air around a light grid)."""
+    nx, ny, nz = field.shape
+    for n in prange(nx * ny):
+        i, j = n // ny, n % ny
+        for k in range(nz):
+            if i == 0 or j == 0 or k == 0 or i == nx - 1 or j == ny - 1 or k == nz - 1:
+                out[i, j, k] = 0.0
+                continue
+            least = field[i, j, k]
+            for a in range(i - 1, i + 2):
+                for b in range(j - 1, j + 2):
+                    for c in range(k - 1, k + 2):
+                        least = min(least, field[a, b, c])
+            out[i, j, k] = least
 
 
 def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:
