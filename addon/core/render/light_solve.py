@@ -14,7 +14,8 @@ too bright on slabs), averaged over a cone of VIEW_BLUR_DEG about w_cam (phase.b
 peak of the droplets does not turn a few photons into blotches.  A camera sample with scattering coefficient
 sigma adds sigma J (trilinear between cell centres) to the source of equation 5, in place of the paper's mu A.
 The photons of the sun count once scattered (their unscattered light is the camera's exact single scattering);
-those of the sky always.  The ground's tally is
+those of the sky always.  Half the sun's colliding photons enter where the camera sees their first scattering
+(sun_entries), each carrying its share of the power.  The ground's tally is
 its scattered and sky irradiance.  The air is lit by what the clouds scattered: photons that have scattered in a
 cloud add their path to a third tally, the fluence of cloud light on cubes of AIR_CELLS^3 cells, read by the
 camera rays' air samples as an isotropic radiance (the light under a deck, the glow above one).  Transport is
@@ -66,6 +67,10 @@ LIGHT, FLUENCE, CHANNELS = 0, 3, 4
 # The fluence of cloud light (the air's light) is smooth over many cells: it is tallied in cubes of AIR_CELLS^3
 # cells, so that a photon's flight through the clear air under a deck is a few deposits, not one per cell.
 AIR_CELLS = records.AIR_CELLS
+# The share of the sun's colliding photons that enter where the camera sees their first scattering (sun_entries):
+# the cells near the camera fill most of an image, and a uniform beam gave them few photons (README, Multiple
+# scattering, Noise); the rest enter uniformly, so that no cloud has fewer than about half its photons.
+CAMERA_SHARE = 0.5
 
 
 class LightGrid(NamedTuple):
@@ -398,18 +403,99 @@ def _box_areas(grid: LightGrid) -> tuple[float, float, float]:
     return ny * nz * c2, nx * nz * c2, nx * ny * c2
 
 
+@njit(inline="always", cache=True)
+def _texel(grid: LightGrid, t: int) -> tuple[int, int, int, int, int]:
+    """Entry texel t of the box's faces (one per cell of a face: face 0's ny * nz, then face 1's nx * nz, then face
+    2's nx * ny): its face, its place (p, q) on the face and the face's texels (n1, n2), along _entry's u and v."""
+    nx, ny, nz = grid.sigma.shape
+    if t < ny * nz:
+        return 0, t // nz, t % nz, ny, nz
+    r = t - ny * nz
+    if r < nx * nz:
+        return 1, r // nz, r % nz, nx, nz
+    r -= nx * nz
+    return 2, r // ny, r % ny, nx, ny
+
+
 @njit(parallel=True, cache=True)
-def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, batches: int, seed: int,
-              tally: np.ndarray, air: np.ndarray, ground: np.ndarray, flux: np.ndarray) -> None:
+def camera_importance(grid: LightGrid, direction: np.ndarray, hit: np.ndarray, seen: np.ndarray) -> None:
+    """For the sun's light entering at entry texel t (_texel) along ``direction``: hit[t], the probability that it
+    collides in the box, and seen[t], how much of the camera's view its first scattering lights (over the cells
+    its line crosses, the probability that it first collides there times the share of the view the cell fills,
+    (cell / d)^2 at a distance d from the camera, 1 within a cell).  Marched in half cells: an importance needs to
+    be positive where it matters, not exact."""
+    nx, ny, nz = grid.sigma.shape
+    dx, dy, dz = direction[0], direction[1], direction[2]
+    o, cell = grid.origin, grid.cell
+    h = 0.5 * cell
+    for t in prange(hit.shape[0]):
+        face, p, q, n1, n2 = _texel(grid, t)
+        x, y, z = _entry(grid, dx, dy, dz, face, (p + 0.5) / n1, (q + 0.5) / n2)
+        through, view = 1.0, 0.0
+        while (through > 1e-3 and o[0] <= x <= o[0] + nx * cell and o[1] <= y <= o[1] + ny * cell
+               and o[2] <= z <= o[2] + nz * cell):
+            i, j, k = _cell_of(grid, x, y, z)
+            collided = through * (1.0 - math.exp(-grid.sigma[i, j, k] * h))
+            if collided > 0.0:
+                cx = o[0] + (i + 0.5) * cell - grid.camera[0]
+                cy = o[1] + (j + 0.5) * cell - grid.camera[1]
+                cz = o[2] + (k + 0.5) * cell - grid.camera[2]
+                view += collided * cell * cell / max(cx * cx + cy * cy + cz * cz, cell * cell)
+                through -= collided
+            x, y, z = x + h * dx, y + h * dy, z + h * dz
+        hit[t], seen[t] = 1.0 - through, view
+
+
+def sun_entries(grid: LightGrid, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where the sun's photons enter: per entry texel (_texel), the cumulative probability and the factor on a
+    photon's power.  Uniform over the beam (by the texels' projected areas), but among the light that collides a
+    CAMERA_SHARE goes by how much of the camera's view its collisions fill (camera_importance) instead: about as
+    many photons collide as before (a photon's work is its collisions), more of them where the camera looks.  The
+    factor (uniform over actual probability) keeps every texel's power."""
+    nx, ny, nz = grid.sigma.shape
+    c2 = grid.cell * grid.cell
+    area = np.concatenate([np.full(ny * nz, c2 * abs(direction[0])), np.full(nx * nz, c2 * abs(direction[1])),
+                           np.full(nx * ny, c2 * abs(direction[2]))])
+    uniform = area / area.sum()
+    hit, seen = np.zeros(area.shape), np.zeros(area.shape)
+    camera_importance(grid, np.asarray(direction, float), hit, seen)
+    weight = np.ones(area.shape)
+    collides = hit > 0.0
+    if collides.any():
+        # Per texel, its collisions' mean share of the view against the mean over all collisions.
+        mean_view = float((uniform * seen).sum() / (uniform * hit).sum())
+        relative = seen[collides] / hit[collides] / mean_view
+        weight[collides] = (1.0 - CAMERA_SHARE) + CAMERA_SHARE * relative
+    probability = uniform * weight / (uniform * weight).sum()
+    factor = np.divide(uniform, probability, out=np.zeros(area.shape), where=probability > 0.0)
+    cdf = np.cumsum(probability)
+    return cdf / cdf[-1], factor
+
+
+@njit(inline="always", cache=True)
+def _first_above(cdf: np.ndarray, a: float) -> int:
+    """The first index whose cumulative probability exceeds a (binary search)."""
+    lo, hi = 0, cdf.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cdf[mid] > a:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(parallel=True, cache=True)
+def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cdf: np.ndarray, factor: np.ndarray,
+              batches: int, seed: int, tally: np.ndarray, air: np.ndarray, ground: np.ndarray,
+              flux: np.ndarray) -> None:
     """Trace batches * BATCH photons of the sun (propagating along ``direction``, irradiance across the beam),
-    entering through the box's faces in proportion to their projected areas; tally[lane], air[lane], ground[lane]
-    and flux[lane] as _trace's."""
+    entering through the box's faces by the texels' cumulative probability ``cdf``, each with its power times the
+    texel's ``factor`` (sun_entries); tally[lane], air[lane], ground[lane] and flux[lane] as _trace's."""
     dx, dy, dz = direction[0], direction[1], direction[2]
     ax, ay, az = _box_areas(grid)
-    px, py, pz = ax * abs(dx), ay * abs(dy), az * abs(dz)
-    total = px + py + pz
+    total = ax * abs(dx) + ay * abs(dy) + az * abs(dz)
     scale = total / (batches * BATCH)
-    w = (irradiance[0] * scale, irradiance[1] * scale, irradiance[2] * scale)
     state, r0 = _uniform(np.uint64(seed))
     state, r1 = _uniform(state)
     state, r2 = _uniform(state)
@@ -417,10 +503,13 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, ba
         for b in range(lane, batches, LANES):
             state = np.uint64(seed * 1_000_003 + b)
             for n in range(b * BATCH, (b + 1) * BATCH):
-                # Photon n's entry: the face by the first coordinate of R3, the point on it by the other two.
-                a = (r0 + n * R3[0]) % 1.0 * total
-                face = 0 if a < px else (1 if a < px + py else 2)
-                x, y, z = _entry(grid, dx, dy, dz, face, (r1 + n * R3[1]) % 1.0, (r2 + n * R3[2]) % 1.0)
+                # Photon n's entry: the texel by the first coordinate of R3, the point in it by the other two.
+                t = _first_above(cdf, (r0 + n * R3[0]) % 1.0)
+                face, p, q, n1, n2 = _texel(grid, t)
+                x, y, z = _entry(grid, dx, dy, dz, face, (p + (r1 + n * R3[1]) % 1.0) / n1,
+                                 (q + (r2 + n * R3[2]) % 1.0) / n2)
+                f = scale * factor[t]
+                w = (irradiance[0] * f, irradiance[1] * f, irradiance[2] * f)
                 state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[lane], air[lane], ground[lane],
                                flux[lane])
 
@@ -506,8 +595,9 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
                                               min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
     sky_batches = int(round(batches * sky_share))
     if batches - sky_batches:
-        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), batches - sky_batches, seed, tally, air_tally,
-                  ground, flux)
+        cdf, factor = sun_entries(grid, propagation)
+        trace_sun(grid, propagation, np.asarray(l_sun_cl, float), cdf, factor, batches - sky_batches, seed, tally,
+                  air_tally, ground, flux)
     if sky_batches:
         trace_sky(grid, np.asarray(sky_radiance, float), sky_batches, seed, tally, air_tally, ground, flux)
     entered = ((l_sun_cl[0] * sun_area if batches - sky_batches else 0.0)
