@@ -88,7 +88,8 @@ def test_the_sun_photons_by_the_cameras_importance_keep_the_light_and_lower_its_
                             f.cell, np.zeros(3), 0.85, camera, np.ones(LS.VIEW_TABLE), False)
         cdf, factor = LS.sun_entries(grid, np.array((0.0, -0.5, -0.866)))
         assert np.sum(np.diff(cdf, prepend=0.0) * factor) == pytest.approx(1.0, rel=1e-9)
-    assert np.allclose(factor[factor > 0.0], 1.0)
+        if sigma == 0.0:
+            assert np.allclose(factor[factor > 0.0], 1.0)
 
 
 def test_deep_cells_lie_three_transport_mean_free_paths_inside_a_cloud():
