@@ -156,6 +156,31 @@ def test_transmittance_table_agrees_with_ray_marching():
     assert worst < 2e-3
 
 
+def test_the_air_mass_along_a_ray_is_its_profiles_integral():
+    from addon.core.render import integrator as it
+
+    def mass(origin, direction, t1):
+        ray = it.Ray(origin, direction, 0.0, 0.0, 0.0)
+        return it.air_mass(ray, 0.0, t1)
+
+    share = it.RAYLEIGH_SHARE
+    up = share * atm.RAYLEIGH_HEIGHT * (1.0 - math.exp(-100e3 / atm.RAYLEIGH_HEIGHT)) + (1.0 - share) * atm.MIE_HEIGHT
+    assert mass((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 100e3) == pytest.approx(up, rel=0.02)
+    assert mass((0.0, 0.0, 100e3), (0.0, 0.0, -1.0), 100e3) == pytest.approx(up, rel=0.02)   # dense end last
+    assert mass((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 1000.0) == pytest.approx(1000.0, rel=1e-3)
+
+
+def test_the_clear_sky_converges_in_few_air_steps():
+    # Steps spread by the air's mass: 32 of them are within 0.25 % of 1024 from the ground and from above the haze
+    # (measured 0.15 % and 0.09 %; equal steps were 0.92 % and 0.16 % off).
+    for position, target in (((0, 0, 2), (0, 1000, 150)), ((0, 0, 6000), (0, 1000, 5900))):
+        scene = R.RenderScene(R.Camera.look_at(position, target, focal_mm=14.0), R.Sun(20, 160), [])
+        images = [R.render(scene, R.RenderSettings(quality="default", preset_overrides={"atmosphere_steps": n}),
+                           24, 16).rgb for n in (32, 1024)]
+        error = np.sqrt(((images[0] - images[1]) ** 2).mean() / (images[1] ** 2).mean())
+        assert error < 2.5e-3
+
+
 def test_camera_centre_ray_looks_down_minus_z_of_its_rotation():
     from addon.core.render import integrator as it
     cam = R.camera_record(R.Camera.look_at((0, 0, 0), (0, 10, 0)), 101, 51)

@@ -265,7 +265,7 @@ def test_the_light_under_a_deck_has_the_fluence_of_a_diffuse_field():
 def test_the_air_adds_the_light_the_clouds_scattered_where_the_light_solve_has_it():
     # A uniform field of cloud light (mean radiance E) over x in [2, 8] km, no sun: a horizontal ray at 1 km
     # height gains E times the integral of the air's scattering coefficient and transmittance over that span,
-    # and nothing elsewhere (the default preset's 128 air steps over the ray's 10.24 km meet the span's ends).
+    # and nothing elsewhere (1024 air steps over the ray's 10.24 km, 10 m each, so the span's ends cost < 0.2 %).
     from addon.core import levels
     from addon.core.render import atmosphere as atm
     from addon.core.render import integrator as it
@@ -277,7 +277,7 @@ def test_the_air_adds_the_light_the_clouds_scattered_where_the_light_solve_has_i
     lut = atm.transmittance_lut()
     lighting = records.Lighting(np.array([0.0, 0.0, 1.0]), np.zeros(3), 0.9999, 1e-4, np.zeros(3), np.zeros(3), lut,
                                 **LS.stacked([f], [levels.WHOLE]))
-    settings = R.RenderSettings(ground=False, sun_disk=False)
+    settings = R.RenderSettings(ground=False, sun_disk=False, preset_overrides={"atmosphere_steps": 1024})
     packed = V.pack([])
     st = R.settings_record(settings, settings.preset(), packed)._replace(clouds=True)
     scene = records.Scene(records.Media(st, lighting, records.no_shadow(), packed.clouds, None),

@@ -39,6 +39,14 @@ AIR_REUSE_M = 250.0
 # With the planet's curvature no skip through empty bricks is longer than this: how far a ray can bend from its
 # tangent over a skip (cloud_frame_bend) grows with it (by 49 m at this length).
 CURVED_SKIP_M = 25e3
+# A ray's air steps (outside the clouds' box) are spread AIR_MASS_SHARE by the air's mass and the rest by length,
+# so that they crowd where the air is dense: uniform steps left the lowest kilometres, where the Mie haze and the
+# clouds' shadows are, a few steps on a ray that goes on to the atmosphere's top (README, Render benchmark: 5x
+# lower error at the same steps).  The mass is summed over AIR_MASS_NODES pieces, shorter towards the denser end;
+# RAYLEIGH_SHARE is Rayleigh's share of sea-level extinction at 550 nm.
+AIR_MASS_SHARE = 0.75
+AIR_MASS_NODES = 8
+RAYLEIGH_SHARE = 13.558 / (13.558 + 4.440)
 
 
 class Ray(NamedTuple):
@@ -462,15 +470,81 @@ def _set(rgb: tuple[float, float, float], c: int, value: float) -> tuple[float, 
     return (rgb[0], rgb[1], value)
 
 
+@njit(inline="always", cache=True)
+def _air_density(ray: Ray, t: float) -> float:
+    """The air's extinction at 550 nm at distance t along the ray, relative to sea level's."""
+    x, y, z = _point(ray, t)
+    h = max(atm.altitude(x, y, z), 0.0)
+    return (RAYLEIGH_SHARE * math.exp(-h / atm.RAYLEIGH_HEIGHT)
+            + (1.0 - RAYLEIGH_SHARE) * math.exp(-h / atm.MIE_HEIGHT))
+
+
+@njit(inline="always", cache=True)
+def _air_node(t0: float, t1: float, denser_first: bool, k: int) -> float:
+    """Node k of AIR_MASS_NODES pieces over [t0, t1], closer together towards the denser end (quadratically)."""
+    s = k / AIR_MASS_NODES
+    if denser_first:
+        return t0 + (t1 - t0) * s * s
+    return t1 - (t1 - t0) * (1.0 - s) * (1.0 - s)
+
+
+@njit(inline="always", cache=True)
+def _piece_mass(d0: float, d1: float, length: float) -> float:
+    """The air mass of a piece whose ends have relative densities d0 and d1, the density exponential between
+    them (trapezoids put 8 % too much in a vertical ray's lowest piece)."""
+    if abs(d0 - d1) <= 1e-6 * max(d0, d1):
+        return 0.5 * (d0 + d1) * length
+    return (d0 - d1) * length / math.log(d0 / d1)
+
+
+@njit(cache=True)
+def air_mass(ray: Ray, t0: float, t1: float) -> float:
+    """The relative air mass between t0 and t1 (metres of sea-level air), summed over the pieces."""
+    if t1 <= t0:
+        return 0.0
+    d0, d1 = _air_density(ray, t0), _air_density(ray, t1)
+    first = d0 >= d1
+    total, t, d = 0.0, t0, d0
+    for k in range(1, AIR_MASS_NODES + 1):
+        t_next = _air_node(t0, t1, first, k)
+        d_next = d1 if k == AIR_MASS_NODES else _air_density(ray, t_next)
+        total += _piece_mass(d, d_next, t_next - t)
+        t, d = t_next, d_next
+    return total
+
+
 @njit(cache=True, _nrt=False)
-def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, media: Media) -> Path:
-    """Equation 4 over [t0, t1] in ``steps`` equal steps, outside the clouds' box."""
+def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, mass: float, media: Media) -> Path:
+    """Equation 4 over [t0, t1] in ``steps`` steps, outside the clouds' box: AIR_MASS_SHARE of them spread by
+    the air's mass (``mass``, air_mass over the interval), the rest by length."""
     if t1 <= t0:
         return path
-    dt = (t1 - t0) / steps
     settings, lighting, shadow, clouds, model = media
-    for n in range(steps):
-        path, _ = step(ray, path, t0 + n * dt, dt, False, settings, lighting, shadow, clouds, model)
+    mass = max(mass, 1e-30)
+    d_end = _air_density(ray, t1)
+    da = _air_density(ray, t0)
+    first = da >= d_end
+    # Walk the pieces; piece k, [ta, tb], holds the share w of the steps: by its length and by its mass.
+    k, ta = 1, t0
+    tb = _air_node(t0, t1, first, 1)
+    db = d_end if AIR_MASS_NODES == 1 else _air_density(ray, tb)
+    w = (1.0 - AIR_MASS_SHARE) * (tb - ta) / (t1 - t0) + AIR_MASS_SHARE * _piece_mass(da, db, tb - ta) / mass
+    before = 0.0                # the share of the steps in the pieces before k
+    t = t0
+    for n in range(1, steps + 1):
+        u = n / steps
+        while k < AIR_MASS_NODES and before + w < u:
+            before += w
+            k += 1
+            ta, da = tb, db
+            tb = _air_node(t0, t1, first, k)
+            db = d_end if k == AIR_MASS_NODES else _air_density(ray, tb)
+            w = ((1.0 - AIR_MASS_SHARE) * (tb - ta) / (t1 - t0)
+                 + AIR_MASS_SHARE * _piece_mass(da, db, tb - ta) / mass)
+        t_next = t1 if n == steps else min(t1, ta + (tb - ta) * min(1.0, max(0.0, (u - before) / w)))
+        if t_next > t:
+            path, _ = step(ray, path, t, t_next - t, False, settings, lighting, shadow, clouds, model)
+            t = t_next
     return path
 
 
@@ -662,17 +736,19 @@ def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tu
         lo, hi = world_box(settings, clouds.box_min, clouds.box_max)
         c0, c1 = ray_box(o, d, lo, hi)
         c0, c1 = max(c0, t_start), min(c1, t_end)
-    total = max(t_end - t_start, 1e-9)
+    steps = settings.atmosphere_steps
     if c0 < c1:
-        n0 = max(2, int(math.ceil(settings.atmosphere_steps * (c0 - t_start) / total)))
-        path = _march_air(ray, path, t_start, c0, n0, media)
+        # The air's steps between the parts before and after the clouds' box, as _march_air spreads them.
+        m0, m1 = air_mass(ray, t_start, c0), air_mass(ray, c1, t_end)
+        share0 = ((1.0 - AIR_MASS_SHARE) * (c0 - t_start) / max(c0 - t_start + t_end - c1, 1e-9)
+                  + AIR_MASS_SHARE * (m0 / (m0 + m1) if m0 + m1 > 0.0 else 0.5))
+        path = _march_air(ray, path, t_start, c0, max(2, int(math.ceil(steps * share0))), m0, media)
         path, opaque_at = _march_clouds(ray, path, c0, c1, media)
         depth = min(depth, opaque_at)
         if max(path.transmittance[0], path.transmittance[1], path.transmittance[2]) >= settings.transmittance_min:
-            n1 = max(2, int(math.ceil(settings.atmosphere_steps * (t_end - c1) / total)))
-            path = _march_air(ray, path, c1, t_end, n1, media)
+            path = _march_air(ray, path, c1, t_end, max(2, int(math.ceil(steps * (1.0 - share0)))), m1, media)
     else:
-        path = _march_air(ray, path, t_start, t_end, max(2, settings.atmosphere_steps), media)
+        path = _march_air(ray, path, t_start, t_end, max(2, steps), air_mass(ray, t_start, t_end), media)
     # R(s): the ground, or the sun's disc for rays that leave the atmosphere towards it.
     surface = (0.0, 0.0, 0.0)
     if hit_ground and t_ground <= t_end + 1e-6:
