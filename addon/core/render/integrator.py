@@ -41,9 +41,9 @@ AIR_REUSE_M = 250.0
 CURVED_SKIP_M = 25e3
 # A ray's air steps (outside the clouds' box) are spread AIR_MASS_SHARE by the air's mass and the rest by length,
 # so that they crowd where the air is dense: uniform steps left the lowest kilometres, where the Mie haze and the
-# clouds' shadows are, a few steps on a ray that goes on to the atmosphere's top (README, Render benchmark: 5x
-# lower error at the same steps).  The mass is summed over AIR_MASS_NODES pieces, shorter towards the denser end;
-# RAYLEIGH_SHARE is Rayleigh's share of sea-level extinction at 550 nm.
+# clouds' shadows are, a few steps on a ray that goes on to the atmosphere's top (README, Render benchmark: at the
+# same steps the clear sky's error 4.5-5x lower, with clouds 3.3-3.6x).  The mass is summed over AIR_MASS_NODES
+# pieces, shorter towards the denser end; RAYLEIGH_SHARE is Rayleigh's share of sea-level extinction at 550 nm.
 AIR_MASS_SHARE = 0.75
 AIR_MASS_NODES = 8
 RAYLEIGH_SHARE = 13.558 / (13.558 + 4.440)
