@@ -527,7 +527,7 @@ def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, mass: flo
     # Walk the pieces; piece k, [ta, tb], holds the share w of the steps: by its length and by its mass.
     k, ta = 1, t0
     tb = _air_node(t0, t1, first, 1)
-    db = d_end if AIR_MASS_NODES == 1 else _air_density(ray, tb)
+    db = _air_density(ray, tb)
     w = (1.0 - AIR_MASS_SHARE) * (tb - ta) / (t1 - t0) + AIR_MASS_SHARE * _piece_mass(da, db, tb - ta) / mass
     before = 0.0                # the share of the steps in the pieces before k
     t = t0

@@ -472,19 +472,6 @@ def sun_entries(grid: LightGrid, direction: np.ndarray) -> tuple[np.ndarray, np.
     return cdf / cdf[-1], factor
 
 
-@njit(inline="always", cache=True)
-def _first_above(cdf: np.ndarray, a: float) -> int:
-    """The first index whose cumulative probability exceeds a (binary search)."""
-    lo, hi = 0, cdf.shape[0] - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if cdf[mid] > a:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
-
-
 @njit(parallel=True, cache=True)
 def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cdf: np.ndarray, factor: np.ndarray,
               batches: int, seed: int, tally: np.ndarray, air: np.ndarray, ground: np.ndarray,
@@ -504,7 +491,7 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cd
             state = np.uint64(seed * 1_000_003 + b)
             for n in range(b * BATCH, (b + 1) * BATCH):
                 # Photon n's entry: the texel by the first coordinate of R3, the point in it by the other two.
-                t = _first_above(cdf, (r0 + n * R3[0]) % 1.0)
+                t = np.searchsorted(cdf, (r0 + n * R3[0]) % 1.0, side="right")   # first cdf above it
                 face, p, q, n1, n2 = _texel(grid, t)
                 x, y, z = _entry(grid, dx, dy, dz, face, (p + (r1 + n * R3[1]) % 1.0) / n1,
                                  (q + (r2 + n * R3[2]) % 1.0) / n2)
