@@ -40,7 +40,7 @@ MIN_BAND_VOXELS = 12.0     # every shipped sky (200 voxels across or more) has a
 DETAIL = 0.5            # a coarse level leaves out noise features under this fraction of its voxel
 MAX_LEVELS = 12
 REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
-PHOTONS = 0.5           # from level 2 on, each level's light solve traces this fraction of the inner level's photons
+PHOTONS = 0.5           # each level's light solve beyond level 0 traces this fraction of the inner level's photons
 # A level's light (its light solve's field) hands over to the next level's across a band from BLEND inside its
 # edge to LIGHT_OUT of its half-width outside it (inside its solve's box: LIGHT_OUT < REACH), wider than the
 # clouds' band: the two fields differ by their cells, and across the clouds' band alone that made a 4-8 % step.
@@ -122,10 +122,13 @@ def record(level: Level) -> np.ndarray:
 
 def photons(number: int) -> float:
     """The fraction of the quality preset's photons that level ``number``'s light solve traces.  Equal photons
-    give every level the noise of level 0 (its cells are as many); level 1 borders level 0 and keeps them all,
-    levels from 2 on lie beyond a ring of level 1 and are seen from further away: half the photons gave the sheet
-    of test_levels' seam test a 17 % brighter level 1 (noise), the 400 km mixed sky no visible change."""
-    return PHOTONS ** max(0, number - 1)
+    give every level the noise of level 0 (its cells are as many), but a level beyond is seen from further away
+    and covers less of the image.  Level 1 with half of level 0's photons (2026-12-22): the seam test's sheet 1.0 %
+    darker beyond level 0's edge, its largest step between columns 4.7 % instead of 4.0 %; the 400 km mixed sky's
+    8x8-pixel blocks from the ground within 0.3 % of the full photons' (median of the blocks that changed), 2.8 %
+    of them by more than 2 %; level 1's solve 5.1-5.4 s instead of 8.6-8.8 s, back to back (README, Levels of
+    detail)."""
+    return PHOTONS ** max(0, number)
 
 
 def metadata(level: Level) -> dict[str, int | str]:

@@ -174,7 +174,7 @@ def hg_cos(g: float, xi: float) -> float:
     return max(-1.0, min(1.0, (1.0 + g * g - s * s) / (2.0 * g)))
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def coarse_sigma(out: np.ndarray, origin: np.ndarray, cell: float, sub: int, clouds: Clouds,
                  model: Model | None) -> None:
     """out[i, j, k]: the mean sigma over sub^3 points of each coarse cell (unoccupied points count as 0)."""
