@@ -123,12 +123,9 @@ def record(level: Level) -> np.ndarray:
 def photons(number: int) -> float:
     """The fraction of the quality preset's photons that level ``number``'s light solve traces.  Equal photons
     give every level the noise of level 0 (its cells are as many), but a level beyond is seen from further away
-    and covers less of the image.  Level 1 with half of level 0's photons (2026-12-22): the seam test's sheet 1.0 %
-    darker beyond level 0's edge, its largest step between columns 4.7 % instead of 4.0 %; the 400 km mixed sky's
-    8x8-pixel blocks from the ground within 0.3 % of the full photons' (median of the blocks that changed), 2.8 %
-    of them by more than 2 %; level 1's solve 5.1-5.4 s instead of 8.6-8.8 s, back to back (README, Levels of
-    detail)."""
-    return PHOTONS ** max(0, number)
+    and covers less of the image: what halving level 1's photons changed, and saved, is measured in the README
+    (Levels of detail)."""
+    return PHOTONS ** number
 
 
 def metadata(level: Level) -> dict[str, int | str]:
