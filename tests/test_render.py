@@ -353,7 +353,7 @@ def test_the_per_sample_kernels_count_no_references():
     from addon.core.render import light_solve
     per_sample = [it.trace, it._march_air, it._march_clouds, it.cloud_optical_depth, it.shadow_lookup,
                   it.shadow_depth, it.ground_radiance, it.ground_scattered, it.terrain_hit,
-                  it.render_rows, it.build_shadow, V.sample, V.brick_skip, V.occupied, levels.weight,
+                  it.render_pixels, it.build_shadow, V.sample, V.brick_skip, V.occupied, levels.weight,
                   light_solve._trace]
     counting = [k.py_func.__name__ for k in per_sample if k.targetoptions.get("_nrt") is not False]
     assert not counting, f"kernels compiled with reference counting: {counting}"

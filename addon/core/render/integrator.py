@@ -764,16 +764,14 @@ def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tu
 
 
 @njit(parallel=True, cache=True, _nrt=False)
-def render_rows(rows: tuple[int, int], camera: Camera, settings: Settings, lighting: Lighting, shadow: ShadowVolume,
-                ground: Ground, clouds: Clouds, model: Model | None, phase: Phase, image: np.ndarray) -> None:
-    """Render rows[0]..rows[1]-1 of ``image`` (H, W, IMAGE_CHANNELS), rows bottom to top: the radiance, the
-    cloud transmittance and the depth of each pixel (an array, not a record: numba's parallel loops lose writes
-    made through a record's fields)."""
+def render_pixels(pixels: np.ndarray, camera: Camera, settings: Settings, lighting: Lighting, shadow: ShadowVolume,
+                  ground: Ground, clouds: Clouds, model: Model | None, phase: Phase, image: np.ndarray) -> None:
+    """Render the pixels (N, 2) of (row, column) of ``image`` (H, W, IMAGE_CHANNELS), rows bottom to top: the
+    radiance, the cloud transmittance and the depth of each pixel (an array, not a record: numba's parallel loops
+    lose writes made through a record's fields)."""
     height, width = image.shape[0], image.shape[1]
-    row0, row1 = rows
-    for idx in prange((row1 - row0) * width):
-        j = row0 + idx // width
-        i = idx % width
+    for n in prange(pixels.shape[0]):
+        j, i = pixels[n, 0], pixels[n, 1]
         scene = Scene(Media(settings, lighting, shadow, clouds, model), ground, phase)
         o = (camera.position[0], camera.position[1], camera.position[2])
         out = image[j, i]

@@ -22,7 +22,7 @@ from ..interpolate import clamped_cells
 from ..sky import Camera, Sun, Terrain
 from . import atmosphere as atm
 from . import integrator as it
-from . import light_solve, records
+from . import light_solve, records, refine
 from . import phase as ph
 from . import volumes as vol
 
@@ -403,13 +403,24 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
     # disk cache names the classes of its arguments, and must not name those of another copy of the package.
     p = settings.phase
     phase = records.Phase(p.kind, p.params, p.cos_table, p.values)
+    def trace(pixels: np.ndarray) -> None:
+        it.render_pixels(pixels, camera, st, lighting, shadow, ground, packed.clouds, model, phase, image)
+
+    tolerance = float(preset["refine_tolerance"])
+    traced = np.zeros((height, width), bool)
+    count = 0
     cancelled = False
     for row0 in range(0, height, tile_rows):
         if should_cancel is not None and should_cancel():
             cancelled = True
             break
         row1 = min(height, row0 + tile_rows)
-        it.render_rows((row0, row1), camera, st, lighting, shadow, ground, packed.clouds, model, phase, image)
+        if tolerance > 0.0:
+            count += refine.render_band(image, traced, row0, row1, tolerance, trace)
+        else:
+            j, i = np.mgrid[row0:row1, 0:width]
+            trace(np.stack([j.ravel(), i.ravel()], axis=1))
+            count += j.size
         if on_tile is not None:
             on_tile(row0, row1, rgb, trans, depth)
         if progress is not None:
@@ -417,5 +428,5 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
     stats = {"seconds": time.perf_counter() - t0, "precompute_seconds": t_pre, "cancelled": cancelled,
              "l_sun_cl": lighting.l_sun_cl.tolist(), "ambient": lighting.ambient.tolist(), "width": width,
              "height": height, "mode": settings.mode, "quality": settings.quality,
-             "scattering": settings.scattering, "curvature": st.curvature}
+             "scattering": settings.scattering, "curvature": st.curvature, "traced_share": count / (width * height)}
     return RenderOutput(np.ascontiguousarray(rgb), np.ascontiguousarray(trans), np.ascontiguousarray(depth), stats)
