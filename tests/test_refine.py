@@ -42,10 +42,10 @@ def test_depths_agree_when_close_or_all_infinite():
     assert refine.agree(_pixels(base), 0.01)[0]
 
 
-def _band_render(function, height, width, tolerance, band):
-    """refine.render_band over an image whose 'traced' pixels are function(row, column)."""
+def _band_render(function, height, width, tolerance, band, levels=1):
+    """A refinement in bands of an image whose traced pixels are function(row, column)."""
     image = np.zeros((height, width, it.IMAGE_CHANNELS))
-    traced = np.zeros((height, width), bool)
+    refinement = refine.Refinement((height, width), tolerance, levels)
     calls = np.zeros((height, width), int)
 
     def trace(pixels):
@@ -53,8 +53,8 @@ def _band_render(function, height, width, tolerance, band):
         image[j, i] = function(j, i)
         calls[j, i] += 1
 
-    count = sum(refine.render_band(image, traced, row0, min(height, row0 + band), tolerance, trace)
-                for row0 in range(0, height, band))
+    count = sum(refinement.band(image, row0, min(height, row0 + band), trace) for row0 in range(0, height, band))
+    assert refinement.done.all()
     return image, calls, count
 
 
@@ -67,24 +67,39 @@ def _gradient_with_an_edge(j, i):
     return out
 
 
+@pytest.mark.parametrize("levels", [1, 2, 3])
 @pytest.mark.parametrize("band", [1, 3, 16])
-def test_a_band_interpolates_smooth_pixels_and_traces_edges(band):
-    height, width = 24, 31                  # the last row is odd: on the lattice too
-    image, calls, count = _band_render(_gradient_with_an_edge, height, width, 0.01, band)
+def test_a_band_interpolates_smooth_pixels_and_traces_edges(band, levels):
+    height, width = 24, 31                  # the last row is odd: on the lattices too
+    image, calls, count = _band_render(_gradient_with_an_edge, height, width, 0.01, band, levels)
     j, i = np.mgrid[0:height, 0:width]
     exact = _gradient_with_an_edge(j.ravel(), i.ravel()).reshape(height, width, -1)
     assert calls.max() == 1 and count == calls.sum()          # every pixel traced once at most
-    assert np.all(calls[refine.lattice(height)][:, refine.lattice(width)] == 1)
+    assert np.all(calls[refine.lattice(height, levels)][:, refine.lattice(width, levels)] == 1)
     assert np.all(calls[:, 19] == 1)                            # beside the edge: traced
+    assert np.all(calls[:, 17] == 0)                            # between columns that agree: not
     assert count < 0.4 * height * width
-    # The gradient is linear: the means of lattice neighbours are exact.
+    # The gradient is linear: the bilinear means of lattice neighbours are exact.
     np.testing.assert_allclose(image[..., :3], exact[..., :3], rtol=1e-12)
     assert np.all(np.isinf(image[..., it.DEPTH]))
 
 
-def test_the_bands_do_not_change_the_image():
-    a, _, _ = _band_render(_gradient_with_an_edge, 23, 31, 0.01, 3)
-    b, _, _ = _band_render(_gradient_with_an_edge, 23, 31, 0.01, 16)
+def test_coarser_lattices_trace_fewer_pixels_of_a_smooth_image():
+    counts = [_band_render(_gradient_with_an_edge, 64, 64, 0.05, 16, levels)[2] for levels in (1, 2, 3)]
+    assert counts[0] > counts[1] > counts[2]
+
+
+def test_brackets_are_the_nearest_lattice_rows():
+    below, above, weight = refine.brackets(7, 2)                # lattice 2 of 7 rows: 0, 4, 6
+    assert below.tolist() == [0, 0, 0, 0, 4, 4, 6]
+    assert above.tolist() == [0, 4, 4, 4, 4, 6, 6]
+    np.testing.assert_allclose(weight, [0, 0.25, 0.5, 0.75, 0, 0.5, 0])
+
+
+@pytest.mark.parametrize("levels", [1, 2])
+def test_the_bands_do_not_change_the_image(levels):
+    a, _, _ = _band_render(_gradient_with_an_edge, 23, 31, 0.01, 3, levels)
+    b, _, _ = _band_render(_gradient_with_an_edge, 23, 31, 0.01, 16, levels)
     assert np.array_equal(a, b)
 
 
@@ -110,6 +125,6 @@ def test_a_refined_render_keeps_the_traced_image():
     assert (every.transmittance < 0.5).mean() > 0.1             # the cloud fills part of the image
     rmse = np.sqrt(((refined.rgb - every.rgb) ** 2).mean() / (every.rgb ** 2).mean())
     assert rmse < 0.005
-    assert np.abs(refined.transmittance - every.transmittance).max() < 0.05
+    assert np.abs(refined.transmittance - every.transmittance).mean() < 2e-4
     again = R.render(scene, settings, 96, 64, tile_rows=5)      # other bands, the same image
     assert np.array_equal(again.rgb, refined.rgb) and np.array_equal(again.depth, refined.depth)

@@ -407,7 +407,7 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
         it.render_pixels(pixels, camera, st, lighting, shadow, ground, packed.clouds, model, phase, image)
 
     tolerance = float(preset["refine_tolerance"])
-    traced = np.zeros((height, width), bool)
+    refinement = refine.Refinement((height, width), tolerance) if tolerance > 0.0 else None
     count = 0
     cancelled = False
     for row0 in range(0, height, tile_rows):
@@ -415,8 +415,8 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
             cancelled = True
             break
         row1 = min(height, row0 + tile_rows)
-        if tolerance > 0.0:
-            count += refine.render_band(image, traced, row0, row1, tolerance, trace)
+        if refinement is not None:
+            count += refinement.band(image, row0, row1, trace)
         else:
             j, i = np.mgrid[row0:row1, 0:width]
             trace(np.stack([j.ravel(), i.ravel()], axis=1))
