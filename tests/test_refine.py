@@ -84,6 +84,11 @@ def test_a_band_interpolates_smooth_pixels_and_traces_edges(band, levels):
     assert np.all(np.isinf(image[..., it.DEPTH]))
 
 
+def test_level_zero_traces_every_pixel_once():
+    image, calls, count = _band_render(_gradient_with_an_edge, 24, 31, 0.01, 5, levels=0)
+    assert np.all(calls == 1) and count == 24 * 31
+
+
 def test_coarser_lattices_trace_fewer_pixels_of_a_smooth_image():
     counts = [_band_render(_gradient_with_an_edge, 64, 64, 0.05, 16, levels)[2] for levels in (1, 2, 3)]
     assert counts[0] > counts[1] > counts[2]

@@ -44,7 +44,8 @@ def brackets(n: int, level: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class Refinement:
-    """The state of one refined render of ``shape`` (height, width): which pixels are done."""
+    """The state of one refined render of ``shape`` (height, width): which pixels are done.  With ``levels`` 0
+    every pixel is traced."""
 
     def __init__(self, shape: tuple[int, int], tolerance: float, levels: int = LEVELS) -> None:
         self.done = np.zeros(shape, bool)

@@ -403,11 +403,12 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
     # disk cache names the classes of its arguments, and must not name those of another copy of the package.
     p = settings.phase
     phase = records.Phase(p.kind, p.params, p.cos_table, p.values)
+
     def trace(pixels: np.ndarray) -> None:
         it.render_pixels(pixels, camera, st, lighting, shadow, ground, packed.clouds, model, phase, image)
 
     tolerance = float(preset["refine_tolerance"])
-    refinement = refine.Refinement((height, width), tolerance) if tolerance > 0.0 else None
+    refinement = refine.Refinement((height, width), tolerance, refine.LEVELS if tolerance > 0.0 else 0)
     count = 0
     cancelled = False
     for row0 in range(0, height, tile_rows):
@@ -415,12 +416,7 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
             cancelled = True
             break
         row1 = min(height, row0 + tile_rows)
-        if refinement is not None:
-            count += refinement.band(image, row0, row1, trace)
-        else:
-            j, i = np.mgrid[row0:row1, 0:width]
-            trace(np.stack([j.ravel(), i.ravel()], axis=1))
-            count += j.size
+        count += refinement.band(image, row0, row1, trace)
         if on_tile is not None:
             on_tile(row0, row1, rgb, trans, depth)
         if progress is not None:
