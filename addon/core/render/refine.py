@@ -9,7 +9,8 @@ lattice k around it where those agree within ``refine_tolerance`` of the quality
 most that fraction of their mean (in each channel, against a floor of 2 % of the brightest channel), their cloud
 transmittance within that much, their depth within that fraction (or all infinite).  Elsewhere (a cloud's
 silhouette, the horizon, the sun's disc, a shadow's edge) it is traced.  A feature lying wholly between agreeing
-lattice pixels is missed; benchmarks/render.py measures what the refinement costs against tracing every pixel.
+lattice pixels is missed.  The README (Rendering) has what it costs and saves against tracing every pixel, which
+the ``reference`` preset does.
 
 The lattices are the image's, not a band's, and a pixel's choice reads only coarser lattices: the image does not
 depend on how the render is cut into bands (the Blender engine's and the command line's differ).
