@@ -88,7 +88,8 @@ def test_a_layer_seen_towards_the_horizon_follows_the_curved_ground(height, look
     scene = R.RenderScene(camera, R.Sun(90.0, 0.0), [volume])
     width, rows = 1, 96
     record = R.camera_record(camera, width, rows)
-    overrides = {"cloud_shadows": "exact", "air_shadows": "exact", "ground_shadows": "exact"}
+    # Every ray traced (no refinement): each row's optical depth is checked against its own ray's.
+    overrides = {"cloud_shadows": "exact", "air_shadows": "exact", "ground_shadows": "exact", "refine_tolerance": 0.0}
     depths = {}
     for curvature in ("on", "off"):
         settings = R.RenderSettings(scattering="paper", atmosphere=False, ambient=False, ground=False,
