@@ -54,12 +54,12 @@ class Refinement:
         self.levels = levels
         self.rows = [brackets(shape[0], k) for k in range(levels + 1)]
         self.cols = [brackets(shape[1], k) for k in range(levels + 1)]
+        self.on = [(lattice(shape[0], k), lattice(shape[1], k)) for k in range(levels + 1)]
 
     def band(self, image: np.ndarray, row0: int, row1: int, trace: Callable[[np.ndarray], None]) -> int:
         """Fill rows row0..row1-1 of ``image`` (H, W, channels as integrator.render_pixels writes them), and what
         of the coarser lattices their pixels lie between.  ``trace(pixels)`` traces an (N, 2) array of (row,
         column).  Returns how many pixels it traced."""
-        height, width = self.done.shape
         last = [row1 - 1]                   # the last row each lattice needs done, finest first
         for k in range(1, self.levels + 1):
             last.append(int(self.rows[k][1][last[-1]]))
@@ -67,7 +67,7 @@ class Refinement:
         for k in range(self.levels, -1, -1):
             j, i = np.nonzero(~self.done[row0:last[k] + 1])
             j = j + row0
-            keep = lattice(height, k)[j] & lattice(width, k)[i]
+            keep = self.on[k][0][j] & self.on[k][1][i]
             j, i = j[keep], i[keep]
             if k < self.levels:
                 same = self._interpolate(image, j, i, k + 1)
