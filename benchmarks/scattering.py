@@ -3,10 +3,12 @@ models, against plane-parallel Monte Carlo transport (benchmarks/plane_parallel.
 
     .venv/bin/python benchmarks/scattering.py [--quick]
 
-Each slab: optical depth tau (1 km thick, 8 km wide, 10 m voxels, g = 0.85, non-absorbing), a sun of unit
-irradiance at elevation e (azimuth 30 deg), no air, no sky, no ground; the camera 30 km above the slab looking
-straight down at its middle (reflected radiance) or below it looking straight up (transmitted, the direct sun
-excluded), 16 x 16 pixels over 2 km: their mean is the radiance, their spread the photons' noise.  The
+Each slab: optical depth tau (1 km thick, 10 m voxels, g = 0.85, non-absorbing), a sun of unit irradiance at
+elevation e (azimuth 30 deg), no air, no sky, no ground; the camera 30 km above the slab looking straight down at
+its middle (reflected radiance) or below it looking straight up (transmitted, the direct sun excluded), 16 x 16
+pixels over 2 km: their mean is the radiance, their spread the photons' noise.  The reference is an infinite
+slab: the slabs of optical depth 4 or less are 24 km wide, the others 8 km (width_for), and a wider slab's light
+solve keeps the cells and the photons per area that the preset gives the 8 km slab.  The
 references are cached in benchmarks/results/scattering_reference.json with their settings and reused while those
 match.  No constant of the engine is fitted to these scenes: every scene is held out.  Prints a table and writes
 benchmarks/results/scattering.json and scattering.png.
@@ -32,15 +34,25 @@ RESULTS = ROOT / "benchmarks" / "results"
 REFERENCE = RESULTS / "scattering_reference.json"
 G = 0.85
 THICKNESS, BASE, WIDTH = 1000.0, 2000.0, 8000.0
+# A thin slab's light reaches its middle from far away: its side faces let in light that an infinite slab does not
+# have, and its edges cut off light that an infinite one sends in.  Measured at 8 / 16 / 24 km wide (README,
+# Multiple scattering, Slabs): tau 1 at 10 deg reflected +11.6 / +2.3 / +0.6 %, at 45 deg -4.5 / +1.2 / +0.2 %;
+# tau 4 at 10 deg +11.6 / +4.2 / +2.3 %.
+THIN_TAU, THIN_WIDTH = 4.0, 24000.0
 TAUS = (1.0, 4.0, 16.0, 64.0)
 ELEVATIONS = (10.0, 45.0, 80.0)
 REFERENCE_SETTINGS = {"method": "plane_parallel.slab_radiance", "g": G, "photons": 400_000, "seed": 1,
                       "version": 1}
 
 
-def slab(tau: float, voxel: float = 10.0, horizontal: float = 250.0) -> V.CloudVolume:
+def width_for(tau: float) -> float:
+    """The slab's width (m) for the benchmark's scenes: wide enough to stand for an infinite slab."""
+    return THIN_WIDTH if tau <= THIN_TAU else WIDTH
+
+
+def slab(tau: float, voxel: float = 10.0, horizontal: float = 250.0, width: float = WIDTH) -> V.CloudVolume:
     nz = int(round(THICKNESS / voxel)) + 4
-    n = int(WIDTH / horizontal)
+    n = int(width / horizontal)
     s = np.zeros((n, n, nz), np.float32)
     s[:, :, 2:nz - 2] = tau / THICKNESS
     m = np.diag([horizontal, horizontal, voxel, 1.0])
@@ -49,18 +61,25 @@ def slab(tau: float, voxel: float = 10.0, horizontal: float = 250.0) -> V.CloudV
 
 
 def engine(tau: float, elevation: float, below: bool, scattering: str, quality: str,
-           size: int = 16, photons_m: float | None = None) -> tuple[float, float, float]:
+           size: int = 16, photons_m: float | None = None, width: float = WIDTH) -> tuple[float, float, float]:
     """The engine's mean radiance over a size x size image of the slab's middle, the image's pixel noise (its
     relative standard deviation: the slab is uniform, and the view directions lie within 2 deg of the vertical)
-    and the render's time (s); ``photons_m`` replaces the preset's photon count of the light solve."""
+    and the render's time (s); ``photons_m`` replaces the preset's photon count of the light solve.  A slab wider
+    than WIDTH gets the preset's cell cap and photons times its area over WIDTH^2: the cells and the photons per
+    area of the WIDTH slab."""
     z = BASE - 30000.0 if below else BASE + THICKNESS + 30000.0
     camera = R.Camera.look_at((0.0, 0.0, z), (0.0, 0.0, z + (1.0 if below else -1.0)), focal_mm=500.0)
+    preset = R.quality_presets()[quality]
+    area = (width / WIDTH) ** 2
+    overrides = {"pixel_step": 1, "light_photons_m": area * (preset["light_photons_m"] if photons_m is None
+                                                              else photons_m),
+                 "light_max_mcells": area * preset["light_max_mcells"]}
     settings = R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, quality=quality,
                                 scattering=scattering, phase=ph.Phase("henyey_greenstein", g=G),
-                                preset_overrides={"pixel_step": 1, **({} if photons_m is None else
-                                                                      {"light_photons_m": photons_m})})
+                                preset_overrides=overrides)
     t = time.perf_counter()
-    out = R.render(R.RenderScene(camera, R.Sun(elevation, 30.0, irradiance=1.0), [slab(tau)]), settings, size, size)
+    scene = R.RenderScene(camera, R.Sun(elevation, 30.0, irradiance=1.0), [slab(tau, width=width)])
+    out = R.render(scene, settings, size, size)
     seconds = time.perf_counter() - t
     values = out.rgb[..., 0]
     mean = float(values.mean())
@@ -102,11 +121,11 @@ def main(quick: bool = False) -> None:
             for below in (False, True):
                 k = key(tau, e, below)
                 ref = refs[k]["radiance"]
-                row = {"scene": k, "tau": tau, "elevation": e, "below": below, "reference": ref,
-                       "reference_error": refs[k]["error"]}
+                row = {"scene": k, "tau": tau, "elevation": e, "below": below, "width": width_for(tau),
+                       "reference": ref, "reference_error": refs[k]["error"]}
                 cells = []
                 for scattering, quality in runs:
-                    value, noise, seconds = engine(tau, e, below, scattering, quality)
+                    value, noise, seconds = engine(tau, e, below, scattering, quality, width=width_for(tau))
                     row[f"{scattering}_{quality}"] = {"radiance": value, "relative_error": value / ref - 1.0,
                                                       "pixel_noise": noise, "seconds": seconds}
                     cells.append(f"{value / ref - 1.0:+7.1%} ±{noise:4.1%} {seconds:5.1f} s")
