@@ -198,10 +198,10 @@ def test_multiple_scattering_slabs_against_the_cached_reference(tau, elevation, 
     reference = _cached_reference()[bench.key(tau, elevation, below)]["radiance"]
     # A quarter of the default preset's photons, 8 x 8 pixels: measured -6.1 % to +5.2 % on these cases, all but
     # tau 1 at 45 deg reflected within -4.3 % to +5.2 % (the render is the same on any machine: a fixed seed, lanes
-    # independent of the threads).  That case is the model's own error and noise: over four seeds -4.6 to -9.5 %
-    # (-4.1 to -7.1 % with the default's photons; -6.9 % in benchmarks/scattering.py), so it gets 10 %.  With the
-    # similar medium anywhere (light_deep_paths 0) the reflected light of tau 16 and 64 at 80 deg was -5.7 % and
-    # -7.0 %.
+    # independent of the threads).  That case is mostly this 8 km slab's width, whose edges cut off light that a thin
+    # slab gathers from far away (the benchmark's 24 km slab: +0.9 %), and noise: over four seeds -4.6 to -9.5 %
+    # (-4.1 to -7.1 % with the default's photons), so it gets 10 %.  With the similar medium anywhere
+    # (light_deep_paths 0) the reflected light of tau 16 and 64 at 80 deg was -5.7 % and -7.0 %.
     value, _, _ = bench.engine(tau, elevation, below, "multiple", "default", size=8, photons_m=0.5)
     paper, _, _ = bench.engine(tau, elevation, below, "paper", "default", size=8)
     # These bounds are what the model reaches, not the 3 % (benchmarks/scattering.py).
