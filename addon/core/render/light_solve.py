@@ -149,8 +149,8 @@ def _basis(dx: float, dy: float, dz: float) -> tuple[float, float, float, float,
         ux, uy, uz = -dy, dx, 0.0
     else:
         ux, uy, uz = 0.0, -dz, dy
-    n = math.sqrt(ux * ux + uy * uy + uz * uz)
-    ux, uy, uz = ux / n, uy / n, uz / n
+    n = 1.0 / math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux * n, uy * n, uz * n
     return ux, uy, uz, dy * uz - dz * uy, dz * ux - dx * uz, dx * uy - dy * ux
 
 
@@ -161,8 +161,8 @@ def _turn(dx: float, dy: float, dz: float, cos_t: float, phi: float) -> tuple[fl
     sin_t = math.sqrt(max(0.0, 1.0 - cos_t * cos_t))
     a, b = sin_t * math.cos(phi), sin_t * math.sin(phi)
     x, y, z = cos_t * dx + a * ux + b * vx, cos_t * dy + a * uy + b * vy, cos_t * dz + a * uz + b * vz
-    n = math.sqrt(x * x + y * y + z * z)
-    return x / n, y / n, z / n
+    n = 1.0 / math.sqrt(x * x + y * y + z * z)
+    return x * n, y * n, z * n
 
 
 @njit(inline="always", cache=True)
@@ -220,14 +220,14 @@ def _entry(grid: LightGrid, dx: float, dy: float, dz: float, face: int, u: float
 
 
 @njit(inline="always", cache=True)
-def _box_exit(grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float,
-              dz: float) -> tuple[float, bool]:
-    """Distance from a point inside the box to its boundary along d, and whether that is the ground."""
+def _box_exit(grid: LightGrid, x: float, y: float, z: float, dx: float, dy: float, dz: float, rx: float,
+              ry: float, rz: float) -> tuple[float, bool]:
+    """Distance from a point inside the box to its boundary along d (r = 1 / d), and whether that is the ground."""
     nx, ny, nz = grid.sigma.shape
     o, cell = grid.origin, grid.cell
-    tx = ((o[0] + nx * cell - x) / dx if dx > 0.0 else (o[0] - x) / dx) if dx != 0.0 else math.inf
-    ty = ((o[1] + ny * cell - y) / dy if dy > 0.0 else (o[1] - y) / dy) if dy != 0.0 else math.inf
-    tz = ((o[2] + nz * cell - z) / dz if dz > 0.0 else (o[2] - z) / dz) if dz != 0.0 else math.inf
+    tx = ((o[0] + nx * cell - x) * rx if dx > 0.0 else (o[0] - x) * rx) if dx != 0.0 else math.inf
+    ty = ((o[1] + ny * cell - y) * ry if dy > 0.0 else (o[1] - y) * ry) if dy != 0.0 else math.inf
+    tz = ((o[2] + nz * cell - z) * rz if dz > 0.0 else (o[2] - z) * rz) if dz != 0.0 else math.inf
     t = max(0.0, min(tx, ty, tz))
     return t, tz <= tx and tz <= ty and dz < 0.0
 
@@ -235,9 +235,9 @@ def _box_exit(grid: LightGrid, x: float, y: float, z: float, dx: float, dy: floa
 @njit(inline="always", cache=True)
 def _cell_of(grid: LightGrid, x: float, y: float, z: float) -> tuple[int, int, int]:
     nx, ny, nz = grid.sigma.shape
-    o, cell = grid.origin, grid.cell
-    return (min(nx - 1, max(0, int((x - o[0]) / cell))), min(ny - 1, max(0, int((y - o[1]) / cell))),
-            min(nz - 1, max(0, int((z - o[2]) / cell))))
+    o, per_cell = grid.origin, 1.0 / grid.cell
+    return (min(nx - 1, max(0, int((x - o[0]) * per_cell))), min(ny - 1, max(0, int((y - o[1]) * per_cell))),
+            min(nz - 1, max(0, int((z - o[2]) * per_cell))))
 
 
 @njit(inline="always", cache=True)
@@ -312,13 +312,17 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
     for _ in range(MAX_EVENTS):
         state, xi = _uniform(state)
         remaining = -math.log(xi) / scale       # optical distance (of the unscaled medium) to the next collision
+        # Divisions cost several multiplications: the flight's cell steps multiply by 1 / d instead.
+        rx = 1.0 / dx if dx != 0.0 else 0.0
+        ry = 1.0 / dy if dy != 0.0 else 0.0
+        rz = 1.0 / dz if dz != 0.0 else 0.0
         i, j, k = _cell_of(grid, x, y, z)
         event = 0
         while event == 0:
             empty = grid.empty[i, j, k]
             if empty >= 2:                      # no cloud within empty - 1 cells
                 jump = (empty - 1) * cell
-                t_exit, to_ground = _box_exit(grid, x, y, z, dx, dy, dz)
+                t_exit, to_ground = _box_exit(grid, x, y, z, dx, dy, dz, rx, ry, rz)
                 flight = min(jump, t_exit)
                 if cloud_light:
                     _tally_flight(grid, air, x, y, z, dx, dy, dz, w0, w1, w2, flight)
@@ -328,9 +332,9 @@ def _trace(state: np.uint64, grid: LightGrid, x: float, y: float, z: float, dx: 
                 else:
                     i, j, k = _cell_of(grid, x, y, z)
                 continue
-            tx = ((i + (1 if dx > 0.0 else 0)) * cell + ox - x) / dx if dx != 0.0 else math.inf
-            ty = ((j + (1 if dy > 0.0 else 0)) * cell + oy - y) / dy if dy != 0.0 else math.inf
-            tz = ((k + (1 if dz > 0.0 else 0)) * cell + oz - z) / dz if dz != 0.0 else math.inf
+            tx = ((i + (1 if dx > 0.0 else 0)) * cell + ox - x) * rx if dx != 0.0 else math.inf
+            ty = ((j + (1 if dy > 0.0 else 0)) * cell + oy - y) * ry if dy != 0.0 else math.inf
+            tz = ((k + (1 if dz > 0.0 else 0)) * cell + oz - z) * rz if dz != 0.0 else math.inf
             length = max(0.0, min(tx, ty, tz))
             s = grid.sigma[i, j, k]
             if s * length > remaining:
