@@ -103,10 +103,11 @@ def local_cluster(workers: int):
     from distributed import LocalCluster
     folder = tempfile.mkdtemp(prefix="multigenre-dask-")
     try:
-        # The scheduler and the nannies keep their lock files in the temporary folder unless told otherwise.
+        # The scheduler and the nannies keep their lock files in the temporary folder unless told otherwise, and
+        # Blender makes its session folder in the workers' TMPDIR, which a stopped worker does not remove.
         with dask.config.set({**WORKER_CONFIG, "temporary-directory": folder}), LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                local_directory=folder, silence_logs=logging.ERROR) as cluster:
+                local_directory=folder, silence_logs=logging.ERROR, env={"TMPDIR": folder}) as cluster:
             yield cluster
     finally:
         shutil.rmtree(folder, ignore_errors=True)

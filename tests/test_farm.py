@@ -33,9 +33,9 @@ def front(tmp_path):
     return tmp_path / "front.toml"
 
 
-def _render(sky, pattern, *extra):
+def _render(sky, pattern, *extra, env=None):
     return subprocess.run([sys.executable, "-m", "addon", "render", sky, "-o", pattern, "-q", *SIZE, *extra],
-                          cwd=REPO, capture_output=True, text=True, timeout=600)
+                          cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
 
 
 def _pixels(path):
@@ -71,7 +71,10 @@ def test_a_render_does_not_depend_on_the_thread_count(small_sky):
 def test_a_local_cluster_renders_what_a_serial_run_renders(front, tmp_path):
     serial = _render(front, tmp_path / "serial" / "f_####.exr", "--frames", "1-5")
     assert serial.returncode == 0, serial.stderr
-    farm = _render(front, tmp_path / "farm" / "f_####.exr", "--frames", "1-5", "--cluster", "local:2")
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    farm = _render(front, tmp_path / "farm" / "f_####.exr", "--frames", "1-5", "--cluster", "local:2",
+                   env={**os.environ, "TMPDIR": str(temporary)})
     assert farm.returncode == 0, farm.stderr
     assert "5 frames rendered, 0 up to date" in farm.stderr and "on 2 workers" in farm.stderr
     for f in range(1, 6):
@@ -80,6 +83,7 @@ def test_a_local_cluster_renders_what_a_serial_run_renders(front, tmp_path):
         assert np.array_equal(a, b), f"frame {f} differs"
         assert stamp_a == stamp_b and len(stamp_a) == 32
     assert not any(p.name.startswith("dask") for p in tmp_path.iterdir())
+    assert not any(temporary.iterdir())     # the cluster's folders, the workers' Blender session folders too
 
 
 def test_a_rerun_renders_only_the_frames_that_are_missing_or_not_whole(front, tmp_path):
