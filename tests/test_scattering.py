@@ -276,7 +276,7 @@ def test_the_air_adds_the_light_the_clouds_scattered_where_the_light_solve_has_i
     f = LS.Field(np.zeros((nx, ny, nz, 3), np.float32), np.zeros((nx, ny, 3), np.float32), air, lo, cell, {})
     lut = atm.transmittance_lut()
     lighting = records.Lighting(np.array([0.0, 0.0, 1.0]), np.zeros(3), 0.9999, 1e-4, np.zeros(3), np.zeros(3), lut,
-                                **LS.stacked([f], [levels.WHOLE]))
+                                np.zeros((atm.MS_HEIGHTS, atm.MS_ANGLES, 3)), **LS.stacked([f], [levels.WHOLE]))
     settings = R.RenderSettings(ground=False, sun_disk=False, preset_overrides={"atmosphere_steps": 1024})
     packed = V.pack([])
     st = R.settings_record(settings, settings.preset(), packed)._replace(clouds=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .. import interpolate
 
@@ -157,3 +157,92 @@ def lut_transmittance(lut: np.ndarray, x: float, y: float, z: float, sx: float, 
     t = sun_transmittance(lut, x, y, z, sx, sy, sz)
     for c in range(3):
         out[c] = t[c]
+
+
+# The air's multiple scattering (Hillaire 2020, section 5.5): Psi_ms(h, mu_sun), the radiance that orders >= 2 of
+# the sunlight bring to a point, per unit sun irradiance and before the point's own scattering coefficient.  From
+# each table node the second order L_2 and the share f_ms of light scattered back to it are integrated over the
+# sphere with an isotropic phase function; the higher orders are taken as a geometric series, Psi = L_2 / (1 - f_ms).
+MS_HEIGHTS, MS_ANGLES = 32, 32
+MS_POLAR, MS_AZIMUTH, MS_STEPS = 16, 8, 64
+UNIFORM_PHASE = 1.0 / (4.0 * math.pi)
+
+
+def multiple_scattering_lut(transmittance: np.ndarray, ground_albedo: np.ndarray) -> np.ndarray:
+    """Psi_ms over (height, cosine of the sun's zenith angle), (MS_HEIGHTS, MS_ANGLES, 3), for a Lambertian ground
+    of ``ground_albedo`` (RGB); ``transmittance`` is ``transmittance_lut()``."""
+    return _build_ms_lut(transmittance, np.asarray(ground_albedo, np.float64))
+
+
+@njit(cache=True)
+def _ms_node(h: float) -> float:
+    return (h / (MS_HEIGHTS - 1)) ** 2 * (R_TOP - R_GROUND)
+
+
+@njit(parallel=True, cache=True)
+def _build_ms_lut(transmittance: np.ndarray, albedo: np.ndarray) -> np.ndarray:
+    lut = np.empty((MS_HEIGHTS, MS_ANGLES, 3))
+    for n in prange(MS_HEIGHTS * MS_ANGLES):
+        i, j = n // MS_ANGLES, n % MS_ANGLES
+        mu_sun = j / (MS_ANGLES - 1) * 2.0 - 1.0
+        sun = (math.sqrt(max(0.0, 1.0 - mu_sun * mu_sun)), 0.0, mu_sun)
+        l2, f_ms = _second_order(_ms_node(i), sun, transmittance, albedo)
+        for c in range(3):
+            lut[i, j, c] = l2[c] / (1.0 - f_ms[c])
+    return lut
+
+
+@njit(cache=True)
+def _second_order(h: float, sun: tuple[float, float, float], transmittance: np.ndarray,
+                  albedo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """L_2 and f_ms at height h: the sphere's directions in MS_POLAR bands of equal solid angle, MS_AZIMUTH
+    azimuths over the half the sun's plane mirrors, MS_STEPS steps along each ray, denser near the point."""
+    l2, f_ms = np.zeros(3), np.zeros(3)
+    scat, ext = np.empty(3), np.empty(3)
+    weight = UNIFORM_PHASE * 4.0 * math.pi / (MS_POLAR * MS_AZIMUTH)
+    for a in range(MS_POLAR):
+        dz = 1.0 - 2.0 * (a + 0.5) / MS_POLAR
+        sin = math.sqrt(max(0.0, 1.0 - dz * dz))
+        for b in range(MS_AZIMUTH):
+            phi = math.pi * (b + 0.5) / MS_AZIMUTH
+            dx, dy = sin * math.cos(phi), sin * math.sin(phi)
+            g0, g1 = ray_sphere(0.0, 0.0, h, dx, dy, dz, R_GROUND)
+            hits_ground = g0 != math.inf and g1 > 1e-3          # from the ground itself too (h = 0, g0 = 0)
+            length = max(g0, 0.0) if hits_ground else ray_sphere(0.0, 0.0, h, dx, dy, dz, R_TOP)[1]
+            path = np.ones(3)
+            t = 0.0
+            for k in range(MS_STEPS):
+                dt = length * (2 * k + 1) / (MS_STEPS * MS_STEPS)
+                x, y, z = (t + 0.5 * dt) * dx, (t + 0.5 * dt) * dy, h + (t + 0.5 * dt) * dz
+                mie = coefficients(altitude(x, y, z), scat, ext)
+                t_sun = sun_transmittance(transmittance, x, y, z, sun[0], sun[1], sun[2])
+                for c in range(3):
+                    s = scat[c] + mie
+                    step_t = math.exp(-ext[c] * dt)
+                    # the step's scattering, exact for constant coefficients over it
+                    scattered = path[c] * s * (1.0 - step_t) / max(ext[c], 1e-30)
+                    l2[c] += weight * scattered * UNIFORM_PHASE * t_sun[c]
+                    f_ms[c] += weight * scattered
+                    path[c] *= step_t
+                t += dt
+            if hits_ground:
+                x, y, z = length * dx, length * dy, h + length * dz
+                zc = z + R_GROUND
+                r = math.sqrt(x * x + y * y + zc * zc)
+                cos_sun = max(0.0, (x * sun[0] + y * sun[1] + zc * sun[2]) / r)
+                t_sun = sun_transmittance(transmittance, x, y, z, sun[0], sun[1], sun[2])
+                for c in range(3):
+                    l2[c] += weight * path[c] * t_sun[c] * cos_sun * albedo[c] / math.pi
+    return l2, f_ms
+
+
+@njit(cache=True)
+def multiple_scattered(lut: np.ndarray, x: float, y: float, z: float, sx: float, sy: float, sz: float) -> tuple[
+        float, float, float]:
+    """Psi_ms at p for the sun towards (sx, sy, sz), from the table (RGB)."""
+    zc = z + R_GROUND
+    r = math.sqrt(x * x + y * y + zc * zc)
+    cos_zenith = (x * sx + y * sy + zc * sz) / r
+    u = math.sqrt(min(max(r - R_GROUND, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (MS_HEIGHTS - 1)
+    v = (min(max(cos_zenith, -1.0), 1.0) * 0.5 + 0.5) * (MS_ANGLES - 1)
+    return interpolate.bilinear_rgb(lut, u, v)

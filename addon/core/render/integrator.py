@@ -63,6 +63,7 @@ class Air(NamedTuple):
     mie_scattering: float
     extinction: tuple
     sun_transmittance: tuple    # T_atm(p, sun)
+    multiple: tuple             # Psi_ms(p), the radiance of the air's orders >= 2 per unit sun irradiance
     at: float                   # the distance along the ray where they were evaluated
 
 
@@ -75,7 +76,7 @@ class Path(NamedTuple):
     air: Air
 
 
-NO_AIR = Air((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), -math.inf)
+NO_AIR = Air((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), -math.inf)
 START = Path((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 1.0, NO_AIR)
 # The channels of a rendered image: linear RGB radiance, then these.
 CLOUD_TRANSMITTANCE, DEPTH = 3, 4
@@ -339,9 +340,13 @@ def air_sun_transmittance(lighting: Lighting, x: float, y: float, z: float) -> t
 
 
 @njit(cache=True)
-def _air(altitude: float, x: float, y: float, z: float, t: float, lighting: Lighting) -> Air:
+def _air(altitude: float, x: float, y: float, z: float, t: float, multiple: bool, lighting: Lighting) -> Air:
     rayleigh, mie, extinction = atm.air_at(altitude)
-    return Air(rayleigh, mie, extinction, air_sun_transmittance(lighting, x, y, z), t)
+    psi = (0.0, 0.0, 0.0)
+    if multiple:
+        s = lighting.sun_direction
+        psi = atm.multiple_scattered(lighting.air_multiple, x, y, z, s[0], s[1], s[2])
+    return Air(rayleigh, mie, extinction, air_sun_transmittance(lighting, x, y, z), psi, t)
 
 
 @njit(inline="always", cache=True)
@@ -351,10 +356,12 @@ def j_atm_source(c: int, ray: Ray, air: Air, t_cl_sun: float, cloud_light: tuple
     sunlight, sigma_s_atm(p) P_atm(theta) T(p, sun) L_sun_atm, with T(p, sun) = T_atm(p, sun) T_cl(p, sun)
     (``t_cl_sun`` is 1 in simplified mode); in the multiple-scattering model, plus sigma_s_atm(p) times the mean
     radiance of the light the clouds scattered (``cloud_light``, ``air_scattered_in``: isotropic, so the phase
-    functions integrate to 1 against it)."""
+    functions integrate to 1 against it) and the air's own orders >= 2, sigma_s_atm(p) Psi_ms(p) E_sun, shadowed
+    by the clouds as the first order is (they come from the sunlit air about p)."""
+    sigma_s = air.rayleigh_scattering[c] + air.mie_scattering
     return ((air.rayleigh_scattering[c] * ray.p_rayleigh + air.mie_scattering * ray.p_mie)
             * air.sun_transmittance[c] * t_cl_sun * lighting.sun_irradiance[c]
-            + (air.rayleigh_scattering[c] + air.mie_scattering) * cloud_light[c])
+            + sigma_s * (cloud_light[c] + air.multiple[c] * t_cl_sun * lighting.sun_irradiance[c]))
 
 
 @njit(inline="always", cache=True)
@@ -407,7 +414,7 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     """One step of equations 4 and 5, from t to t + dt, with the sources at the step's midpoint p:
 
         S_atm = (sigma_s_rayleigh P_rayleigh + sigma_s_mie P_mie) T_atm(p, sun) [T_cl(p, sun), full mode] E_sun
-                [+ (sigma_s_rayleigh + sigma_s_mie) L_cloud light, multiple model]
+                [+ (sigma_s_rayleigh + sigma_s_mie) (L_cloud light + Psi_ms [T_cl(p, sun)] E_sun), multiple model]
         S_cl  = sigma_cl (P_cl T_cl(p, sun) L_sun_cl + mu A)
         J += T (S - S exp(-sigma_t dt)) / sigma_t,  T *= exp(-sigma_t dt),  sigma_t = sigma_t_atm + sigma_cl
 
@@ -427,7 +434,7 @@ def step(ray: Ray, path: Path, t: float, dt: float, in_clouds: bool, settings: S
     air = path.air
     if settings.atmosphere and (not in_clouds or abs(tm - air.at) > AIR_REUSE_M):
         # with the curvature the clouds' frame has the altitude already
-        air = _air(cz if settings.curvature else atm.altitude(x, y, z), x, y, z, tm, lighting)
+        air = _air(cz if settings.curvature else atm.altitude(x, y, z), x, y, z, tm, settings.multiple, lighting)
     t_cl_sun_air = t_cl_sun if settings.full else 1.0
     cloud_light = (0.0, 0.0, 0.0)
     if settings.multiple and settings.atmosphere and settings.clouds:

@@ -43,6 +43,8 @@ class Lighting(NamedTuple):
     l_sun_cl: np.ndarray        # (3,) sunlight reaching the clouds, L_sun^cl
     ambient: np.ndarray         # (3,) ambient sky light at the clouds, A
     air_transmittance: np.ndarray   # (heights, angles, 3) sun transmittance of the air, T_atm(p, sun)
+    air_multiple: np.ndarray    # (heights, angles, 3) the air's multiple scattering Psi_ms (atmosphere.py); zeros
+    #                             in the paper's model
     # The light solve (multiple scattering, light_solve.py), one field per level of detail (levels.py; one for a
     # sky without levels): field f's cell (i, j, k) spans scattered_origin[f] + (i, j, k) * scattered_cell[f],
     # over scattered_dims[f] cells of the padded arrays, and the ground under it; the fields are weighted by

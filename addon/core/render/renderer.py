@@ -175,6 +175,16 @@ def _lut() -> np.ndarray:
     return atm.transmittance_lut()
 
 
+@functools.cache
+def _ms_lut(ground_albedo: tuple[float, float, float]) -> np.ndarray:
+    return atm.multiple_scattering_lut(_lut(), np.array(ground_albedo))
+
+
+@functools.cache
+def _no_ms_lut() -> np.ndarray:
+    return np.zeros((atm.MS_HEIGHTS, atm.MS_ANGLES, 3))
+
+
 def fibonacci_directions(n: int, upper_only: bool = False) -> np.ndarray:
     k = np.arange(n) + 0.5
     z = (1.0 - k / n) if upper_only else (1.0 - 2.0 * k / n)
@@ -291,10 +301,11 @@ def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolum
     if settings.atmosphere:
         atm.lut_transmittance(lut, ref[0], ref[1], ref[2], *direction, t_ref)
     none = light_solve.stacked([light_solve.empty_field()], [levels.WHOLE])
+    albedo = np.asarray(settings.ground_albedo, float)
+    air_multiple = _ms_lut(tuple(albedo) if settings.ground else (0.0, 0.0, 0.0)) if st.multiple else _no_ms_lut()
     lighting = records.Lighting(direction, e_sun, math.cos(sun.angular_radius),
                                 2.0 * math.pi * (1.0 - math.cos(sun.angular_radius)), e_sun * t_ref, np.zeros(3), lut,
-                                **none)
-    albedo = np.asarray(settings.ground_albedo, float)
+                                air_multiple, **none)
     sky_irradiance = np.zeros(3)
     if settings.atmosphere and (settings.ambient or settings.ground):
         n = int(preset["ambient_directions"])
