@@ -161,10 +161,19 @@ def sky_radiance(eye: np.ndarray, view: np.ndarray, sun: np.ndarray, albedo: flo
                  seed: int = 1, chunks: int = 64) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The clear sky's radiance from eye (metres, the engine's frame) towards the unit vector ``view`` for a sun
     of unit irradiance towards ``sun``: (first order, higher orders, standard error of their sum), RGB."""
-    rayleigh, ozone = np.asarray(atm.RAYLEIGH_SCATTERING, float), np.asarray(atm.OZONE_ABSORPTION, float)
-    first, higher, error = np.zeros(3), np.zeros(3), np.zeros(3)
+    return sky_spectrum(eye, view, sun, np.asarray(atm.RAYLEIGH_SCATTERING, float),
+                        np.asarray(atm.OZONE_ABSORPTION, float), albedo, paths, seed, chunks)
+
+
+def sky_spectrum(eye: np.ndarray, view: np.ndarray, sun: np.ndarray, rayleigh: np.ndarray, ozone: np.ndarray,
+                 albedo: float = 0.0, paths: int = 100_000, seed: int = 1,
+                 chunks: int = 64) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``sky_radiance`` at any wavelengths: one per entry of ``rayleigh`` and ``ozone`` (sea-level Rayleigh
+    scattering and peak ozone absorption, 1/m; the Mie haze is the same at every wavelength)."""
+    n = len(rayleigh)
+    first, higher, error = np.zeros(n), np.zeros(n), np.zeros(n)
     per_chunk = max(1, paths // chunks)
-    for c in range(3):
+    for c in range(n):
         majorant = float(rayleigh[c] + atm.MIE_EXTINCTION + ozone[c])
         sums = np.zeros((chunks, 2))
         _radiance(c, np.asarray(eye, float), np.asarray(view, float), np.asarray(sun, float), float(albedo),
