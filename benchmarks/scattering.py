@@ -61,10 +61,12 @@ def slab(tau: float, voxel: float = 10.0, horizontal: float = 250.0, width: floa
 
 
 def engine(tau: float, elevation: float, below: bool, scattering: str, quality: str,
-           size: int = 16, photons_m: float | None = None, width: float = WIDTH) -> tuple[float, float, float]:
+           size: int = 16, photons_m: float | None = None, width: float = WIDTH,
+           seed: int = 1) -> tuple[float, float, float]:
     """The engine's mean radiance over a size x size image of the slab's middle, the image's pixel noise (its
     relative standard deviation: the slab is uniform, and the view directions lie within 2 deg of the vertical)
-    and the render's time (s); ``photons_m`` replaces the preset's photon count of the light solve.  A slab wider
+    and the render's time (s); ``photons_m`` replaces the preset's photon count of the light solve, ``seed`` its
+    random sequence.  A slab wider
     than WIDTH gets the preset's cell cap and photons times its area over WIDTH^2: the cells and the photons per
     area of the WIDTH slab."""
     z = BASE - 30000.0 if below else BASE + THICKNESS + 30000.0
@@ -76,7 +78,7 @@ def engine(tau: float, elevation: float, below: bool, scattering: str, quality: 
                  "light_max_mcells": area * preset["light_max_mcells"]}
     settings = R.RenderSettings(atmosphere=False, ambient=False, ground=False, sun_disk=False, quality=quality,
                                 scattering=scattering, phase=ph.Phase("henyey_greenstein", g=G),
-                                preset_overrides=overrides)
+                                preset_overrides=overrides, light_seed=seed)
     t = time.perf_counter()
     scene = R.RenderScene(camera, R.Sun(elevation, 30.0, irradiance=1.0), [slab(tau, width=width)])
     out = R.render(scene, settings, size, size)

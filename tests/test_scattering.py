@@ -1,6 +1,7 @@
 """Multiple scattering: the light solve's energy balance, bounds and monotony, slabs against the cached
 plane-parallel Monte Carlo reference, the reference itself against analytic answers, and the switch between
 the models."""
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -196,16 +197,20 @@ def _cached_reference():
 @pytest.mark.parametrize("below", [False, True], ids=["reflected", "transmitted"])
 def test_multiple_scattering_slabs_against_the_cached_reference(tau, elevation, below):
     reference = _cached_reference()[bench.key(tau, elevation, below)]["radiance"]
-    # A quarter of the default preset's photons, 8 x 8 pixels: measured -6.1 % to +5.2 % on these cases, all but
-    # tau 1 at 45 deg reflected within -4.3 % to +5.2 % (the render is the same on any machine: a fixed seed, lanes
-    # independent of the threads).  That case is mostly this 8 km slab's width, whose edges cut off light that a thin
-    # slab gathers from far away (the benchmark's 24 km slab: +0.9 %), and noise: over four seeds -4.6 to -9.5 %
-    # (-4.1 to -7.1 % with the default's photons), so it gets 10 %.  With the similar medium anywhere
-    # (light_deep_paths 0) the reflected light of tau 16 and 64 at 80 deg was -5.7 % and -7.0 %.
-    value, _, _ = bench.engine(tau, elevation, below, "multiple", "default", size=8, photons_m=0.5)
+    # A quarter of the default preset's photons, 8 x 8 pixels, the mean of the light solve's seeds 1-3 (each render
+    # the same on any machine: lanes independent of the threads).  Measured 2026-12-24 over seeds 1-6, one seed's
+    # error: -6.6 to +4.8 % on these cases but two; tau 1 at 45 deg reflected -6.6 to +4.5 % (mostly this 8 km
+    # slab's width, whose edges cut off light that a thin slab gathers from far away: the benchmark's 24 km slab
+    # +0.9 %), so it gets 10 %; tau 64 at 80 deg transmitted +1.9 to +15.2 % (the benchmark's +8.6 % at all the
+    # photons, its pixel noise 14 %), so it gets 15 %.  One seed alone had passed that case within 6 % by luck of
+    # the seed (+1.9 %).  With the similar medium anywhere (light_deep_paths 0) the reflected light of tau 16 and
+    # 64 at 80 deg was -5.7 % and -7.0 %.
+    value = np.mean([bench.engine(tau, elevation, below, "multiple", "default", size=8, photons_m=0.5, seed=seed)[0]
+                     for seed in (1, 2, 3)])
     paper, _, _ = bench.engine(tau, elevation, below, "paper", "default", size=8)
     # These bounds are what the model reaches, not the issue's 3 % (benchmarks/scattering.py).
-    assert value == pytest.approx(reference, rel=0.10 if (tau, below) == (1.0, False) else 0.06)
+    bound = {(1.0, False): 0.10, (64.0, True): 0.15}.get((tau, below), 0.06)
+    assert value == pytest.approx(reference, rel=bound)
     assert abs(value / reference - 1.0) < abs(paper / reference - 1.0)
 
 
@@ -238,6 +243,25 @@ def test_a_scene_reuses_its_light_solve_until_an_input_changes():
     scene.camera = R.Camera.look_at((0.0, -5000.0, 2500.0), (0.0, 0.0, 2500.0))
     R.render(scene, settings, 12, 8)
     assert key not in scene.light_cache and len(scene.light_cache) == 1
+
+
+def test_the_light_seed_draws_other_photons_and_repeats_its_own():
+    scene = R.RenderScene(R.Camera.look_at((0.0, -6000.0, 2500.0), (0.0, 0.0, 2500.0)), R.Sun(40.0, 30.0),
+                          [small_slab(4.0)])
+    images = {}
+    for seed in (1, 2, 1):
+        settings = R.RenderSettings(quality="draft", preset_overrides={"pixel_step": 1}, light_seed=seed)
+        images.setdefault(seed, []).append(R.render(scene, settings, 12, 8).rgb)
+    np.testing.assert_array_equal(images[1][0], images[1][1])      # a seed repeats its photons
+    one, two = images[1][0], images[2][0]
+    assert not np.array_equal(one, two)                              # another seed, other photons ...
+    assert abs(two.mean() / one.mean() - 1.0) < 0.05                 # ... the same light within their noise
+    paper = R.RenderSettings(quality="draft", scattering="paper", light_seed=2)
+    np.testing.assert_array_equal(R.render(scene, paper, 12, 8).rgb,
+                                  R.render(scene, dataclasses.replace(paper, light_seed=1), 12, 8).rgb)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="light_seed"):
+            R.render(scene, R.RenderSettings(light_seed=bad), 4, 4)
 
 
 def test_the_light_under_a_deck_has_the_fluence_of_a_diffuse_field():

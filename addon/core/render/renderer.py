@@ -62,6 +62,7 @@ class RenderSettings:
     preset_overrides: dict = field(default_factory=dict)   # replace entries of the quality preset (tests, studies)
     procedural: bool = False        # evaluate sigma and mu from the model at every sample, not from the grids
     curvature: str = "auto"         # clouds follow the planet's curvature: on, off, or auto (curvature_on)
+    light_seed: int = 1             # the light solve's random sequence: another seed draws other photons (its noise)
 
     def preset(self) -> dict[str, float | str]:
         preset = dict(quality_presets()[self.quality])
@@ -80,6 +81,8 @@ class RenderSettings:
             raise ValueError(f"curvature must be one of {', '.join(CURVATURE)}, got {self.curvature!r}")
         if self.quality not in quality_presets():
             raise ValueError(f"quality must be one of {', '.join(quality_presets())}, got {self.quality!r}")
+        if isinstance(self.light_seed, bool) or not isinstance(self.light_seed, int) or self.light_seed < 0:
+            raise ValueError(f"light_seed must be a whole number 0 or more, got {self.light_seed!r}")
 
 
 def ground_record(terrain: Terrain | None, albedo: np.ndarray, sky_irradiance: np.ndarray) -> records.Ground:
@@ -351,7 +354,7 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
            *(tuple(np.asarray(a, float)) for a in (lighting.sun_direction, lighting.l_sun_cl, sky_irradiance, albedo)),
            p.kind, tuple(p.params), p.values.tobytes(),
            tuple(preset[k] for k in ("light_cell_voxels", "light_max_mcells", "light_photons_m",
-                                     "light_deep_paths")), settings.atmosphere)
+                                     "light_deep_paths")), settings.atmosphere, settings.light_seed)
     # One solve per level of detail, at the level's cells over its rectangle and around it (levels.reach), through
     # all the clouds; one solve over the clouds' box for a sky without levels.
     places = scene.levels or [levels.WHOLE]
@@ -366,8 +369,8 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
                 level_preset = {**preset, "light_photons_m": preset["light_photons_m"] * levels.photons(number)}
             fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
-                                            ph.mean_cosine(p, 20001), level_preset, ground_z, box=box,
-                                            air=settings.atmosphere))
+                                            ph.mean_cosine(p, 20001), level_preset, ground_z,
+                                            seed=settings.light_seed, box=box, air=settings.atmosphere))
         scene.light_cache[key] = fields
     return lighting._replace(**light_solve.stacked(fields, levels.light_places(places)))
 
