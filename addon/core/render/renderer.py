@@ -178,7 +178,7 @@ def _lut() -> np.ndarray:
     return atm.transmittance_lut()
 
 
-@functools.cache
+@functools.lru_cache(maxsize=8)       # a few albedos: an artist dragging the ground's albedo makes a table each
 def _ms_lut(ground_albedo: tuple[float, float, float]) -> np.ndarray:
     return atm.multiple_scattering_lut(_lut(), np.array(ground_albedo))
 
