@@ -91,5 +91,6 @@ def main() -> None:
             print(r["sun_elevation"], model,
                   {n: [round(x, 2) for x in v] for n, v in r[model]["by_direction"].items()})
 
+
 if __name__ == "__main__":
     main()

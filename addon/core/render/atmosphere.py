@@ -112,11 +112,22 @@ def transmittance_to_space(ox: float, oy: float, oz: float, dx: float, dy: float
         out[c] = math.exp(-out[c])
 
 
+@njit(inline="always", cache=True)
+def sun_angle(x: float, y: float, z: float, sx: float, sy: float, sz: float) -> tuple[float, float]:
+    """Where a point stands in the air's tables: its height above the ground sphere and the cosine between its
+    local vertical and the sun (towards (sx, sy, sz))."""
+    zc = z + R_GROUND
+    r = math.sqrt(x * x + y * y + zc * zc)
+    return r - R_GROUND, (x * sx + y * sy + zc * sz) / r
+
+
 @njit(cache=True)
-def _lut_coords(h: float, cos_zenith: float) -> tuple[float, float]:
-    u = math.sqrt(min(max(h, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (LUT_HEIGHTS - 1)
-    v = (min(max(cos_zenith, -1.0), 1.0) * 0.5 + 0.5) * (LUT_ANGLES - 1)
-    return u, v
+def table_at(table: np.ndarray, h: float, cos_zenith: float) -> tuple[float, float, float]:
+    """An (heights, angles, 3) air table (the sun's transmittance, Psi_ms) at a height and sun cosine, bilinear:
+    heights on a square-root scale up to the top of the atmosphere, cosines evenly over [-1, 1]."""
+    u = math.sqrt(min(max(h, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (table.shape[0] - 1)
+    v = (min(max(cos_zenith, -1.0), 1.0) * 0.5 + 0.5) * (table.shape[1] - 1)
+    return interpolate.bilinear_rgb(table, u, v)
 
 
 def transmittance_lut(steps: int = 500) -> np.ndarray:
@@ -141,13 +152,9 @@ def _build_lut(steps: int) -> np.ndarray:
 @njit(cache=True)
 def sun_transmittance(lut: np.ndarray, x: float, y: float, z: float, sx: float, sy: float, sz: float) -> tuple[float,
                       float, float]:
-    """Sun transmittance (RGB) at p from the table: height and the cosine between the local vertical and the
-    sun."""
-    zc = z + R_GROUND
-    r = math.sqrt(x * x + y * y + zc * zc)
-    cos_zenith = (x * sx + y * sy + zc * sz) / r
-    u, v = _lut_coords(r - R_GROUND, cos_zenith)
-    return interpolate.bilinear_rgb(lut, u, v)
+    """Sun transmittance (RGB) at p from the table."""
+    h, cos_zenith = sun_angle(x, y, z, sx, sy, sz)
+    return table_at(lut, h, cos_zenith)
 
 
 @njit(cache=True)
@@ -234,15 +241,3 @@ def _second_order(h: float, sun: tuple[float, float, float], transmittance: np.n
                 for c in range(3):
                     l2[c] += weight * path[c] * t_sun[c] * cos_sun * albedo[c] / math.pi
     return l2, f_ms
-
-
-@njit(cache=True)
-def multiple_scattered(lut: np.ndarray, x: float, y: float, z: float, sx: float, sy: float, sz: float) -> tuple[
-        float, float, float]:
-    """Psi_ms at p for the sun towards (sx, sy, sz), from the table (RGB)."""
-    zc = z + R_GROUND
-    r = math.sqrt(x * x + y * y + zc * zc)
-    cos_zenith = (x * sx + y * sy + zc * sz) / r
-    u = math.sqrt(min(max(r - R_GROUND, 0.0), R_TOP - R_GROUND) / (R_TOP - R_GROUND)) * (MS_HEIGHTS - 1)
-    v = (min(max(cos_zenith, -1.0), 1.0) * 0.5 + 0.5) * (MS_ANGLES - 1)
-    return interpolate.bilinear_rgb(lut, u, v)

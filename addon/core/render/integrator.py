@@ -342,11 +342,10 @@ def air_sun_transmittance(lighting: Lighting, x: float, y: float, z: float) -> t
 @njit(cache=True)
 def _air(altitude: float, x: float, y: float, z: float, t: float, multiple: bool, lighting: Lighting) -> Air:
     rayleigh, mie, extinction = atm.air_at(altitude)
-    psi = (0.0, 0.0, 0.0)
-    if multiple:
-        s = lighting.sun_direction
-        psi = atm.multiple_scattered(lighting.air_multiple, x, y, z, s[0], s[1], s[2])
-    return Air(rayleigh, mie, extinction, air_sun_transmittance(lighting, x, y, z), psi, t)
+    s = lighting.sun_direction
+    h, cos_sun = atm.sun_angle(x, y, z, s[0], s[1], s[2])        # one place in both tables
+    psi = atm.table_at(lighting.air_multiple, h, cos_sun) if multiple else (0.0, 0.0, 0.0)
+    return Air(rayleigh, mie, extinction, atm.table_at(lighting.air_transmittance, h, cos_sun), psi, t)
 
 
 @njit(inline="always", cache=True)
