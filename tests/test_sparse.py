@@ -85,6 +85,48 @@ def test_the_occupancy_is_the_dense_rule_brick_for_brick():
     assert np.array_equal(got, expected)
 
 
+def _overlapping_volumes():
+    """A fine volume and a coarse one of twice its voxels around it, whose clouds lie over the fine volume's
+    high-x half only, and beyond it."""
+    shape = (64, 64, 16)
+    origins, sigma, mu, _, _ = _scattered_blocks(shape, 40, seed=7)
+    fine = V.CloudVolume(shape, origins, sigma, mu, np.diag([25.0, 25.0, 25.0, 1.0]))
+    origins, sigma, mu, _, _ = _scattered_blocks(shape, 60, seed=8)
+    keep = origins[:, 0] >= 45      # from x = 1.15 km: over the fine volume's second tile column (0.8-1.6 km) on
+    m = np.diag([50.0, 50.0, 50.0, 1.0])
+    m[:3, 3] = (-1100.0, -1600.0, 0.0)
+    return fine, V.CloudVolume(shape, origins[keep], sigma[keep], mu[keep], m)
+
+
+def test_overlapping_volumes_add_up_and_a_lookup_ends_where_a_volume_holds_its_column_alone():
+    """Packed together, two volumes give the sum of their lookups everywhere, although a lookup over the fine
+    volume's low-x half (tile columns where the coarse one has no brick) ends with the fine one; the march's
+    empty-space skips never pass a cloud of either."""
+    fine, coarse = _overlapping_volumes()
+    both = V.pack([fine, coarse]).clouds
+    alone = [V.pack([v]).clouds for v in (fine, coarse)]
+    fine_columns = both.alone[:both.layout[0]["ox"] * both.layout[0]["oy"]]
+    assert 0 < fine_columns.sum() < fine_columns.size       # some columns alone, the coarse clouds' not
+    rng = np.random.default_rng(9)
+    points = np.concatenate([rng.uniform((-300.0, -300.0, -100.0), (2500.0, 1900.0, 500.0), (10000, 3)),
+                             rng.uniform((0.0, 0.0, 0.0), (1600.0, 1600.0, 400.0), (10000, 3))])
+    got = np.array([V.sample(both, *p) for p in points])
+    parts = np.array([[V.sample(c, *p) for p in points] for c in alone])
+    total = parts[..., 0].sum(axis=0)
+    assert (parts[0, :, 0] > 0).mean() > 0.02 and ((parts[0, :, 0] > 0) & (parts[1, :, 0] > 0)).sum() > 50
+    np.testing.assert_allclose(got[:, 0], total, rtol=1e-6, atol=1e-12)
+    directions = rng.normal(size=(len(points), 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    skipped = 0
+    for p, d in zip(points[::5], directions):
+        inside, length = V.brick_skip(both, *p, *d, 0.0, 0.0, 0.0)
+        if not inside and np.isfinite(length):
+            skipped += 1
+            along = p + np.linspace(0.0, length, 40, endpoint=False)[:, None] * d     # the next brick from length on
+            assert max(V.sample(both, *q)[0] for q in along) == 0.0, (p, d, length)
+    assert skipped > 1000
+
+
 def _write_leaves(path, voxels, mu_voxels=()):
     ov = bundled.openvdb()
     grids = []

@@ -404,6 +404,8 @@ def light_field(fields: np.ndarray, cells: int, inside_only: bool, lighting: Lig
             continue
         fr, fg, fb = interpolate.trilinear_rgb(fields[f, :nx, :ny, :nz], u - 0.5, v - 0.5, s - 0.5)
         r, g, b = r + w * fr, g + w * fg, b + w * fb
+        if w >= 1.0:
+            break               # the levels' weights sum to 1, finest first: the others are 0 here
     return r, g, b
 
 

@@ -117,7 +117,8 @@ class Settings(NamedTuple):
 VOLUME_LAYOUT = np.dtype([(name, np.int64) for name in (
     "nx", "ny", "nz",                           # the volume's voxels
     "index_offset", "ix", "iy", "iz",           # its tiles in Clouds.index_tiles, ix x iy x iz of them
-    "occupancy_offset", "ox", "oy", "oz")], align=True)     # and in Clouds.occupancy_tiles
+    "occupancy_offset", "ox", "oy", "oz",       # and in Clouds.occupancy_tiles
+    "alone_offset")], align=True)               # its ox x oy tile columns in Clouds.alone
 
 
 class Clouds(NamedTuple):
@@ -135,6 +136,9 @@ class Clouds(NamedTuple):
     voxel_size: np.ndarray      # (K,) each volume's finest voxel extent, metres: the march's step is per volume
     box_min: np.ndarray         # (3,) the union of the volumes' boxes
     box_max: np.ndarray
+    # uint8 per tile column (TILE bricks square, every height) of each volume: 1 where no volume after it in the
+    # pack holds cloud over the column, so a lookup there ends with this volume (a level of detail's inside)
+    alone: np.ndarray
 
 
 class Media(NamedTuple):
@@ -157,7 +161,7 @@ def empty_clouds() -> Clouds:
     box = np.zeros(3)
     return Clouds(np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.int32),
                   np.zeros((1, TILE ** 3), np.int32), np.zeros(1, np.int32), np.zeros((1, TILE ** 3), np.uint8),
-                  np.zeros(0, VOLUME_LAYOUT), np.zeros((0, 3, 4)), np.zeros(0), box, box)
+                  np.zeros(0, VOLUME_LAYOUT), np.zeros((0, 3, 4)), np.zeros(0), box, box, np.zeros(1, np.uint8))
 
 
 def no_shadow() -> ShadowVolume:

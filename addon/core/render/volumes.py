@@ -404,6 +404,7 @@ class _Packed(NamedTuple):
     occupancy_tiles: np.ndarray
     occupancy: np.ndarray
     occupancy_dims: tuple
+    occupied: np.ndarray        # flat keys of the occupancy bricks (over occupancy_dims of the volume's shape)
 
 
 def _pack_one(v: CloudVolume, base: int) -> _Packed:
@@ -427,14 +428,45 @@ def _pack_one(v: CloudVolume, base: int) -> _Packed:
     _fill(origins, sigma, np.ascontiguousarray(v.mu, np.float32).reshape(sigma.shape), shape, index_tiles,
           index_bricks, index_dims, base, pool_sigma, pool_mu)
     return _Packed(pool_sigma, pool_mu, index_tiles, index_bricks, index_dims, occupancy_tiles, occupancy,
-                   tile_dims)
+                   tile_dims, occupied)
+
+
+def _alone_columns(volumes: list[CloudVolume], parts: list[_Packed]) -> list[np.ndarray]:
+    """Per volume, its tile columns (ox, oy) over which no later volume has an occupied brick (Clouds.alone): 1
+    there.  A brick counts over the columns its box (with the margin of its edge voxels) covers in any height."""
+    out = []
+    for k, (v, part) in enumerate(zip(volumes, parts)):
+        ox, oy = part.occupancy_dims[0], part.occupancy_dims[1]
+        shared = np.zeros((ox + 1, oy + 1), np.int64)     # a 2-D difference array of the columns covered
+        to_index = np.linalg.inv(v.index_to_world)
+        for w, later in zip(volumes[k + 1:], parts[k + 1:]):
+            if not len(later.occupied):
+                continue
+            b = np.stack(np.unravel_index(later.occupied, occupancy_dims(w.shape)), axis=1)
+            corners = np.array([[i, j, c] for i in (0, 1) for j in (0, 1) for c in (0, 1)])
+            index = (BRICK * b[:, None, :] - 1 + corners[None, :, :] * (BRICK + 1)).astype(float)
+            m = to_index @ w.index_to_world
+            f = index @ m[:3, :3].T + m[:3, 3] + 0.5          # volume k's shifted index
+            lo, hi = f.min(axis=1), f.max(axis=1)
+            keep = ((hi[:, 0] >= -0.5) & (lo[:, 0] <= v.shape[0] + 0.5) & (hi[:, 1] >= -0.5)
+                    & (lo[:, 1] <= v.shape[1] + 0.5))
+            t = [[np.clip(np.floor(e[keep, a]), 0, v.shape[a] - 1).astype(np.int64) // (BRICK * TILE)
+                  for a in (0, 1)] for e in (lo, hi)]
+            (x0, y0), (x1, y1) = t
+            np.add.at(shared, (x0, y0), 1)
+            np.add.at(shared, (x1 + 1, y0), -1)
+            np.add.at(shared, (x0, y1 + 1), -1)
+            np.add.at(shared, (x1 + 1, y1 + 1), 1)
+        covered = shared.cumsum(axis=0).cumsum(axis=1)[:ox, :oy]
+        out.append((covered == 0).astype(np.uint8).ravel())
+    return out
 
 
 def pack(volumes: list[CloudVolume]) -> PackedVolumes:
     """The volumes as one Clouds record.  Memory follows the blocks: the pool of stored bricks, and 8 bytes per
     TILE^3 bricks (32^3 voxels) of each box for its tables' tiles."""
     parts, layout, inv = [], [], []
-    base = index_offset = occupancy_offset = rows = occupancy_rows = 0
+    base = index_offset = occupancy_offset = alone_offset = rows = occupancy_rows = 0
     for v in volumes:
         part = _pack_one(v, base)
         # The tables' rows are numbered across volumes, as are the stored bricks.
@@ -442,7 +474,9 @@ def pack(volumes: list[CloudVolume]) -> PackedVolumes:
                              occupancy_tiles=np.where(part.occupancy_tiles >= 0,
                                                       part.occupancy_tiles + occupancy_rows, -1))
         parts.append(part)
-        layout.append((*v.shape, index_offset, *part.index_dims, occupancy_offset, *part.occupancy_dims))
+        layout.append((*v.shape, index_offset, *part.index_dims, occupancy_offset, *part.occupancy_dims,
+                       alone_offset))
+        alone_offset += part.occupancy_dims[0] * part.occupancy_dims[1]
         inv.append(np.linalg.inv(v.index_to_world)[:3, :])
         base += len(part.pool_sigma)
         rows += len(part.index_bricks)
@@ -468,7 +502,8 @@ def pack(volumes: list[CloudVolume]) -> PackedVolumes:
                     cat("occupancy", np.uint8, TILE ** 3), np.array(layout, VOLUME_LAYOUT),
                     np.array(inv, np.float64).reshape(-1, 3, 4),
                     np.array([v.min_voxel_size() for v in volumes], np.float64),
-                    np.asarray(box_min, float), np.asarray(box_max, float))
+                    np.asarray(box_min, float), np.asarray(box_max, float),
+                    np.concatenate(_alone_columns(volumes, parts)) if volumes else np.zeros(1, np.uint8))
     return PackedVolumes(clouds, min_voxel, len(volumes), axis_voxel)
 
 
@@ -480,10 +515,42 @@ def _index(m: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, f
             m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3])
 
 
+@njit(inline="always", cache=True)
+def _alone(clouds: Clouds, v: np.void, fx: float, fy: float) -> bool:
+    """Whether no volume after v holds cloud over the tile column of shifted index (fx, fy) (Clouds.alone)."""
+    size = BRICK * TILE
+    return clouds.alone[v.alone_offset + _brick_of(fx, v.nx, size) * v.oy + _brick_of(fy, v.ny, size)] != 0
+
+
+@njit(inline="always", cache=True)
+def _trilinear(clouds: Clouds, v: np.void, fi: float, fj: float, fk: float) -> tuple[float, float]:
+    """sigma and sigma times mu at fractional index (fi, fj, fk) of volume v, trilinear (0 where not stored)."""
+    i0, j0, k0 = int(np.floor(fi)), int(np.floor(fj)), int(np.floor(fk))
+    if i0 >= v.nx or j0 >= v.ny or k0 >= v.nz:
+        return 0.0, 0.0             # on the far face: every corner lies outside
+    ti, tj, tk = fi - i0, fj - j0, fk - k0
+    p, q, r = i0 + 1, j0 + 1, k0 + 1
+    brick = _entry(clouds.index_tiles, clouds.index_bricks, v.index_offset, v.iy, v.iz, p // BRICK, q // BRICK,
+                   r // BRICK)
+    if brick < 0:
+        return 0.0, 0.0
+    first = ((brick * APRON + p % BRICK) * APRON + q % BRICK) * APRON + r % BRICK
+    s = 0.0
+    sm = 0.0
+    for c in range(8):         # the 8 corners, all in the stored brick (0 where there is no cloud)
+        di, dj, dk = c & 1, (c >> 1) & 1, (c >> 2) & 1
+        w = (ti if di else 1.0 - ti) * (tj if dj else 1.0 - tj) * (tk if dk else 1.0 - tk)
+        idx = first + (di * APRON + dj) * APRON + dk
+        sigma = clouds.sigma[idx]
+        s += w * sigma
+        sm += w * sigma * clouds.mu[idx]
+    return s, sm
+
+
 @njit(cache=True, _nrt=False)
 def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
-    """Total sigma and sigma-weighted mu at a world point, trilinear, over all volumes (0 outside); voxels not
-    stored count as 0."""
+    """Total sigma and sigma-weighted mu at a world point, trilinear, over the volumes (0 outside) up to the first
+    that holds the point's column alone; voxels not stored count as 0."""
     total = 0.0
     weighted = 0.0
     for k in range(clouds.layout.shape[0]):
@@ -491,27 +558,11 @@ def sample(clouds: Clouds, x: float, y: float, z: float) -> tuple[float, float]:
         v = clouds.layout[k]
         if fi < -1.0 or fj < -1.0 or fk < -1.0 or fi > v.nx or fj > v.ny or fk > v.nz:
             continue
-        i0, j0, k0 = int(np.floor(fi)), int(np.floor(fj)), int(np.floor(fk))
-        if i0 >= v.nx or j0 >= v.ny or k0 >= v.nz:
-            continue                # on the far face: every corner lies outside
-        ti, tj, tk = fi - i0, fj - j0, fk - k0
-        p, q, r = i0 + 1, j0 + 1, k0 + 1
-        brick = _entry(clouds.index_tiles, clouds.index_bricks, v.index_offset, v.iy, v.iz, p // BRICK, q // BRICK,
-                       r // BRICK)
-        if brick < 0:
-            continue
-        first = ((brick * APRON + p % BRICK) * APRON + q % BRICK) * APRON + r % BRICK
-        s = 0.0
-        sm = 0.0
-        for c in range(8):         # the 8 corners, all in the stored brick (0 where there is no cloud)
-            di, dj, dk = c & 1, (c >> 1) & 1, (c >> 2) & 1
-            w = (ti if di else 1.0 - ti) * (tj if dj else 1.0 - tj) * (tk if dk else 1.0 - tk)
-            idx = first + (di * APRON + dj) * APRON + dk
-            sigma = clouds.sigma[idx]
-            s += w * sigma
-            sm += w * sigma * clouds.mu[idx]
+        s, sm = _trilinear(clouds, v, fi, fj, fk)
         total += s
         weighted += sm
+        if _alone(clouds, v, fi + 0.5, fj + 0.5):
+            break
     return total, (weighted / total if total > 0.0 else 0.0)
 
 
@@ -574,7 +625,9 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
     """Whether any volume's brick at a world point holds cloud, and then the finest voxel size of those volumes
     (the march steps by it, so a volume of fine voxels does not slow the march through coarse ones); if none
     does, the distance along d to the nearest brick boundary (or volume entry) of any volume, which the march
-    can skip without missing a cloud.  A ray that bends away from d (the planet's curvature,
+    can skip without missing a cloud.  The volumes after one that holds the point's column alone
+    (Clouds.alone) are not looked at: a skip ends inside that volume's tile, where they hold no cloud.  A ray that
+    bends away from d (the planet's curvature,
     integrator.cloud_frame_bend; b = 0 for a straight ray) lies between d and the line d + b, so the skip is the
     shorter of the two lines'.
 
@@ -597,11 +650,14 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
             if not straight:
                 skip = min(skip, _reach_entry(f, _bent(m, g, bx, by, bz), n))
             continue
+        alone = _alone(clouds, v, f[0], f[1])
         bi, bj, bk = _brick_of(f[0], n[0], BRICK), _brick_of(f[1], n[1], BRICK), _brick_of(f[2], n[2], BRICK)
         row = clouds.occupancy_tiles[v.occupancy_offset + ((bi // TILE) * v.oy + bj // TILE) * v.oz + bk // TILE]
         if row >= 0:
             if occ[row, ((bi % TILE) * TILE + bj % TILE) * TILE + bk % TILE]:
                 voxel = min(voxel, clouds.voxel_size[k])
+                if alone:
+                    break
                 continue
             size = BRICK
         else:               # the whole tile is empty: skip to its boundary
@@ -609,6 +665,8 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
         skip = min(skip, _brick_exit(f, g, n, (bi, bj, bk), size))
         if not straight:
             skip = min(skip, _brick_exit(f, _bent(m, g, bx, by, bz), n, (bi, bj, bk), size))
+        if alone:
+            break
     if voxel < np.inf:
         return True, voxel
     return False, skip
@@ -616,7 +674,7 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
 
 @njit(cache=True, _nrt=False)
 def occupied(clouds: Clouds, x: float, y: float, z: float) -> bool:
-    """Whether any volume's brick at a world point holds cloud."""
+    """Whether any volume's brick at a world point holds cloud (up to the first that holds its column alone)."""
     for k in range(clouds.layout.shape[0]):
         fi, fj, fk = _index(clouds.world_to_index[k], x, y, z)
         fi, fj, fk = fi + 0.5, fj + 0.5, fk + 0.5
@@ -626,4 +684,6 @@ def occupied(clouds: Clouds, x: float, y: float, z: float) -> bool:
         bi, bj, bk = _brick_of(fi, v.nx, BRICK), _brick_of(fj, v.ny, BRICK), _brick_of(fk, v.nz, BRICK)
         if _entry(clouds.occupancy_tiles, clouds.occupancy, v.occupancy_offset, v.oy, v.oz, bi, bj, bk) > 0:
             return True
+        if _alone(clouds, v, fi, fj):
+            break
     return False
