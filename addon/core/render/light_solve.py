@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from .. import levels
 from . import integrator as it
 from . import phase as ph
 from . import records
@@ -422,12 +423,13 @@ def _texel(grid: LightGrid, t: int) -> tuple[int, int, int, int, int]:
 
 
 @njit(parallel=True, cache=True)
-def camera_importance(grid: LightGrid, direction: np.ndarray, hit: np.ndarray, seen: np.ndarray) -> None:
+def camera_importance(grid: LightGrid, direction: np.ndarray, hit: np.ndarray, seen: np.ndarray,
+                      read: np.ndarray) -> None:
     """For the sun's light entering at entry texel t (_texel) along ``direction``: hit[t], the probability that it
     collides in the box, and seen[t], how much of the camera's view its first scattering lights (over the cells
     its line crosses, the probability that it first collides there times the share of the view the cell fills,
-    (cell / d)^2 at a distance d from the camera, 1 within a cell).  Marched in half cells: an importance needs to
-    be positive where it matters, not exact."""
+    (cell / d)^2 at a distance d from the camera, 1 within a cell, in the columns the camera reads: ``read``
+    (nx, ny), 1 or 0).  Marched in half cells: an importance needs to be positive where it matters, not exact."""
     nx, ny, nz = grid.sigma.shape
     dx, dy, dz = direction[0], direction[1], direction[2]
     o, cell = grid.origin, grid.cell
@@ -440,29 +442,33 @@ def camera_importance(grid: LightGrid, direction: np.ndarray, hit: np.ndarray, s
                and o[2] <= z <= o[2] + nz * cell):
             i, j, k = _cell_of(grid, x, y, z)
             collided = through * (1.0 - math.exp(-grid.sigma[i, j, k] * h))
-            if collided > 0.0:
+            if collided > 0.0 and read[i, j] > 0.0:
                 cx = o[0] + (i + 0.5) * cell - grid.camera[0]
                 cy = o[1] + (j + 0.5) * cell - grid.camera[1]
                 cz = o[2] + (k + 0.5) * cell - grid.camera[2]
                 view += collided * cell * cell / max(cx * cx + cy * cy + cz * cz, cell * cell)
-                through -= collided
+            through -= collided
             x, y, z = x + h * dx, y + h * dy, z + h * dz
         hit[t], seen[t] = 1.0 - through, view
 
 
-def sun_entries(grid: LightGrid, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def sun_entries(grid: LightGrid, direction: np.ndarray, read: np.ndarray | None = None) -> tuple[np.ndarray,
+                                                                                                 np.ndarray]:
     """Where the sun's photons enter: per entry texel (_texel), the cumulative probability and the factor on a
     photon's power.  Uniform over the beam (by the texels' projected areas), but among the light that collides a
     CAMERA_SHARE goes by how much of the camera's view its collisions fill (camera_importance) instead: about as
     many photons collide as before (a photon's work is its collisions), more of them where the camera looks.  The
-    factor (uniform over actual probability) keeps every texel's power."""
+    factor (uniform over actual probability) keeps every texel's power.  ``read`` (nx, ny): the columns whose
+    light the camera reads (read_columns; all without it)."""
     nx, ny, nz = grid.sigma.shape
     c2 = grid.cell * grid.cell
     area = np.concatenate([np.full(ny * nz, c2 * abs(direction[0])), np.full(nx * nz, c2 * abs(direction[1])),
                            np.full(nx * ny, c2 * abs(direction[2]))])
     uniform = area / area.sum()
     hit, seen = np.zeros(area.shape), np.zeros(area.shape)
-    camera_importance(grid, np.asarray(direction, float), hit, seen)
+    if read is None:
+        read = np.ones((nx, ny))
+    camera_importance(grid, np.asarray(direction, float), hit, seen, read)
     weight = np.ones(area.shape)
     collides = hit > 0.0
     if collides.any():
@@ -544,12 +550,13 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
           preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
-          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True) -> Field:
+          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True, place: np.ndarray | None = None) -> Field:
     """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
     detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
     irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
     Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``; ``air`` off leaves out the air's
-    cloud light (a render without air does not read it)."""
+    cloud light (a render without air does not read it); ``place``: the level's record as its light is weighed
+    (levels.light_places), whose sun photons then aim at the columns the camera reads its light in."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
     lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
     lo = np.array(lo, float) - cell
@@ -586,7 +593,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
                                               min(0.75, max(0.25, sky_power / (sun_power + sky_power))))
     sky_batches = int(round(batches * sky_share))
     if batches - sky_batches:
-        cdf, factor = sun_entries(grid, propagation)
+        cdf, factor = sun_entries(grid, propagation, None if place is None else read_columns(place, grid))
         trace_sun(grid, propagation, np.asarray(l_sun_cl, float), cdf, factor, batches - sky_batches, seed, tally,
                   air_tally, ground, flux)
     if sky_batches:
@@ -597,6 +604,27 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     values = filtered(tally.sum(axis=0)) / np.float32(cell ** 3)
     air_light = smooth(air_tally.sum(axis=0), 3) / np.float32(4.0 * math.pi * (AIR_CELLS * cell) ** 3)
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
+
+
+@njit(cache=True)
+def _light_columns(place: np.ndarray, origin: np.ndarray, cell: float, out: np.ndarray) -> None:
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = levels.light_weight(place, origin[0] + (i + 0.5) * cell, origin[1] + (j + 0.5) * cell)
+
+
+def read_columns(place: np.ndarray, grid: LightGrid) -> np.ndarray:
+    """(nx, ny): 1 on the columns of cells whose light a camera sample reads with a weight above 0 (a level's
+    light beyond its band is another level's), and their neighbours (a sample reads between cell centres); 0
+    elsewhere."""
+    nx, ny, _ = grid.sigma.shape
+    weight = np.zeros((nx + 2, ny + 2))
+    _light_columns(np.asarray(place, float), grid.origin - np.array([grid.cell, grid.cell, 0.0]), grid.cell, weight)
+    read = np.zeros((nx, ny))
+    for a in range(3):
+        for b in range(3):
+            read = np.maximum(read, weight[a:a + nx, b:b + ny] > 0.0)
+    return read
 
 
 _VIEW_PHASES: dict = {}        # the last phase function's view table, by its parameters and the blur

@@ -358,6 +358,7 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     # One solve per level of detail, at the level's cells over its rectangle and around it (levels.reach), through
     # all the clouds; one solve over the clouds' box for a sky without levels.
     places = scene.levels or [levels.WHOLE]
+    weighed = levels.light_places(places)
     fields = scene.light_cache.get(key)
     if fields is None:
         scene.light_cache.clear()
@@ -370,9 +371,10 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
             fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
                                             ph.mean_cosine(p, 20001), level_preset, ground_z,
-                                            seed=settings.light_seed, box=box, air=settings.atmosphere))
+                                            seed=settings.light_seed, box=box, air=settings.atmosphere,
+                                            place=weighed[number] if scene.levels else None))
         scene.light_cache[key] = fields
-    return lighting._replace(**light_solve.stacked(fields, levels.light_places(places)))
+    return lighting._replace(**light_solve.stacked(fields, weighed))
 
 
 def _procedural(scene: RenderScene, settings: RenderSettings) -> Model | None:
