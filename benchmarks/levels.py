@@ -46,6 +46,7 @@ def case(width_km: int, size: tuple[int, int], picture: str | None) -> dict:
     for view in ("sky_camera", "ground"):
         if view == "ground":
             scene.camera = R.Camera.look_at(GROUND["position"], GROUND["target"], focal_mm=GROUND["focal_mm"])
+        scene.pack_cache.clear()            # each view's time is a whole render's, its packing included
         t0 = time.perf_counter()
         out = R.render(scene, settings, *size)
         row[f"render_{view}_s"] = time.perf_counter() - t0

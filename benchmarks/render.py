@@ -93,6 +93,7 @@ def main(argv=None):
                      "precompute_s": ref.stats["precompute_seconds"]})
         print(f"{mode} reference: {ref.stats['seconds']:.1f} s", flush=True)
         for q in PRESETS:
+            scene.pack_cache.clear()        # each preset's time is a whole render's, its packing included
             out = renderer.render(scene, from_sky.settings(s, quality=q, **paper), W, H)
             rows.append({"mode": mode, "quality": q, "seconds": out.stats["seconds"],
                          "rel_rmse": rel_rmse(out.rgb, ref.rgb), "precompute_s": out.stats["precompute_seconds"]})

@@ -241,6 +241,24 @@ def test_switches_turn_media_off():
     assert nothing.rgb.max() == 0.0 and nothing.transmittance.min() == 1.0
 
 
+def test_a_second_render_reuses_the_packing_until_the_volumes_change():
+    """The viewport renders one scene again and again: its volumes are packed once, and packed anew (with the
+    image of a fresh scene) once the scene holds other volume objects."""
+    camera, sun, settings = R.Camera.look_at((0, -9000, 300), (0, 0, 1500)), R.Sun(30, 120), R.RenderSettings(
+        quality="draft")
+    scene = R.RenderScene(camera, sun, [_random_clouds(0.05)])
+    first = R.render(scene, settings, 16, 12)
+    packed = scene.pack_cache["packed"]
+    again = R.render(scene, settings, 16, 12)
+    assert scene.pack_cache["packed"] is packed and np.array_equal(first.rgb, again.rgb)
+    scene.volumes = [_random_clouds(0.01)]
+    thinner = R.render(scene, settings, 16, 12)
+    assert scene.pack_cache["packed"] is not packed
+    np.testing.assert_array_equal(thinner.rgb, R.render(R.RenderScene(camera, sun, scene.volumes), settings, 16,
+                                                        12).rgb)
+    assert thinner.transmittance.mean() > first.transmittance.mean()
+
+
 def test_simplified_mode_drops_cloud_shadows_on_the_air():
     # Camera under a thick deck looking at the horizon: in full mode the air under the deck is in shadow.
     s = np.full((16, 16, 8), 0.05, np.float32)

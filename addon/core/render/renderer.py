@@ -132,6 +132,9 @@ class RenderScene:
     # The last light solve, reused by the next render of this scene while its inputs are the same (the viewport's
     # refinement passes, a second render of one frame).
     light_cache: dict = field(default_factory=dict, repr=False)
+    # The volumes packed for the kernels, reused while the scene holds the same volume objects (a volume changed in
+    # place wants pack_cache.clear()).
+    pack_cache: dict = field(default_factory=dict, repr=False)
 
 
 @dataclass
@@ -377,6 +380,18 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     return lighting._replace(**light_solve.stacked(fields, weighed))
 
 
+def _packed(scene: RenderScene, volumes: list) -> PackedVolumes:
+    """vol.pack(volumes), or the scene's last packing of the same volume objects (the viewport's refinement
+    passes pack a sky again for each: 0.07 s of its 0.11 s draft passes for the mixed sky)."""
+    cached = scene.pack_cache.get("volumes")
+    if cached is not None and len(cached) == len(volumes) and all(a is b for a, b in zip(cached, volumes)):
+        return scene.pack_cache["packed"]
+    packed = vol.pack(volumes)
+    scene.pack_cache.clear()
+    scene.pack_cache.update(volumes=tuple(volumes), packed=packed)     # held: their ids are not reused meanwhile
+    return packed
+
+
 def _procedural(scene: RenderScene, settings: RenderSettings) -> Model | None:
     """The model's pack when the settings ask for it (the grids still say where the clouds are), else None."""
     if not settings.procedural:
@@ -405,7 +420,7 @@ def render(scene: RenderScene, settings: RenderSettings, width: int, height: int
         return _render_subsampled(scene, settings, width, height, scale, progress, should_cancel, on_tile)
     t0 = time.perf_counter()
     volumes = scene.volumes if settings.clouds else []
-    packed = vol.pack(volumes)
+    packed = _packed(scene, volumes)
     model = _procedural(scene, settings)
     st = settings_record(settings, preset, packed, curvature_on(settings, volumes, bool(scene.levels)))
     lighting, shadow, ground, st = precompute(scene, settings, packed, model, st, preset)
