@@ -434,25 +434,22 @@ def _pack_one(v: CloudVolume, base: int) -> _Packed:
 def _alone_columns(volumes: list[CloudVolume], parts: list[_Packed]) -> list[np.ndarray]:
     """Per volume, its tile columns (ox, oy) over which no later volume has an occupied brick (Clouds.alone): 1
     there.  A brick counts over the columns its box (with the margin of its edge voxels) covers in any height."""
+    corners = np.array([[i, j, c] for i in (0, 1) for j in (0, 1) for c in (0, 1)])
     out = []
     for k, (v, part) in enumerate(zip(volumes, parts)):
         ox, oy = part.occupancy_dims[0], part.occupancy_dims[1]
         shared = np.zeros((ox + 1, oy + 1), np.int64)     # a 2-D difference array of the columns covered
         to_index = np.linalg.inv(v.index_to_world)
         for w, later in zip(volumes[k + 1:], parts[k + 1:]):
-            if not len(later.occupied):
-                continue
             b = np.stack(np.unravel_index(later.occupied, occupancy_dims(w.shape)), axis=1)
-            corners = np.array([[i, j, c] for i in (0, 1) for j in (0, 1) for c in (0, 1)])
-            index = (BRICK * b[:, None, :] - 1 + corners[None, :, :] * (BRICK + 1)).astype(float)
+            index = (BRICK * b[:, None, :] - 1 + corners * (BRICK + 1)).astype(float)  # each brick's box corners
             m = to_index @ w.index_to_world
-            f = index @ m[:3, :3].T + m[:3, 3] + 0.5          # volume k's shifted index
-            lo, hi = f.min(axis=1), f.max(axis=1)
-            keep = ((hi[:, 0] >= -0.5) & (lo[:, 0] <= v.shape[0] + 0.5) & (hi[:, 1] >= -0.5)
-                    & (lo[:, 1] <= v.shape[1] + 0.5))
-            t = [[np.clip(np.floor(e[keep, a]), 0, v.shape[a] - 1).astype(np.int64) // (BRICK * TILE)
-                  for a in (0, 1)] for e in (lo, hi)]
-            (x0, y0), (x1, y1) = t
+            f = index @ m[:3, :3].T + m[:3, 3] + 0.5          # in volume k's shifted index
+            lo, hi = f.min(axis=1)[:, :2], f.max(axis=1)[:, :2]
+            n = np.array(v.shape[:2])
+            keep = np.all((hi >= -0.5) & (lo <= n + 0.5), axis=1)
+            x0, y0 = (np.clip(np.floor(lo[keep]), 0, n - 1).astype(np.int64) // (BRICK * TILE)).T
+            x1, y1 = (np.clip(np.floor(hi[keep]), 0, n - 1).astype(np.int64) // (BRICK * TILE)).T
             np.add.at(shared, (x0, y0), 1)
             np.add.at(shared, (x1 + 1, y0), -1)
             np.add.at(shared, (x0, y1 + 1), -1)
