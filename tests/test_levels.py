@@ -11,6 +11,7 @@ from addon.core import bake, genres, levels, noise, vdb
 from addon.core import sky as sky_mod
 from addon.core.render import from_sky
 from addon.core.render import integrator as it
+from addon.core.render import light_solve as LS
 from addon.core.render import renderer as R
 from addon.core.render import volumes as V
 
@@ -60,6 +61,33 @@ def test_the_levels_light_hands_over_across_a_wider_band_and_sums_to_one():
     assert w[0][r >= 5000.0 * (1.0 + levels.LIGHT_OUT)].max() == 0.0
     assert levels.LIGHT_OUT < levels.REACH
     assert np.abs(np.diff(w, axis=1)).max() <= 1.01 * 1.5 * 10.0 / ((levels.BLEND + levels.LIGHT_OUT) * 5000.0)
+
+
+def test_a_levels_sun_photons_aim_at_the_columns_its_light_is_read_in():
+    """Level 1 of the sheet (20 km wide, around level 0's 10 km) reads its light in its ring, from BLEND inside
+    level 0's edge to LIGHT_OUT outside its own: its sun photons' camera share goes there, not to the cells nearest
+    a camera at the centre, and every entry texel keeps its power, so the solve is as unbiased as before."""
+    places = levels.light_places([levels.record(lv) for lv in levels.plan(sky_mod.from_dict(SHEET))])
+    lo, hi = levels.reach(places[1], np.array([-1e6, -1e6, 0.0]), np.array([1e6, 1e6, 6000.0]))
+    cell = 500.0
+    shape = tuple(int(n) for n in np.ceil((hi - lo) / cell))
+    camera = np.array([0.0, 0.0, 2.0])
+    grid = LS.LightGrid(np.full(shape, 2e-4), np.zeros(shape, np.int16), np.zeros(shape, bool), lo, cell,
+                        np.zeros(3), 0.85, camera, np.ones(LS.VIEW_TABLE), False)
+    read = LS.read_columns(places[1], grid)
+    x = lo[0] + (np.arange(shape[0]) + 0.5) * cell             # column centres along x (y = the middle row's)
+    middle = read[:, shape[1] // 2]
+    assert not middle[np.abs(x) < 5000.0 * (1.0 - levels.BLEND) - cell].any()     # inside level 0: not read
+    assert middle[(np.abs(x) > 5000.0) & (np.abs(x) < 10000.0)].all()             # its ring
+    assert not middle[np.abs(x) > 10000.0 * (1.0 + levels.LIGHT_OUT) + cell].any()
+    direction = np.array((0.0, -0.5, -0.866))
+    aimed, everywhere = LS.sun_entries(grid, direction, read), LS.sun_entries(grid, direction)
+    top = shape[1] * shape[2] + shape[0] * shape[2]             # the top face's texels, (i, j) row by row
+    centre = top + (shape[0] // 2) * shape[1] + shape[1] // 2
+    for cdf, factor in (aimed, everywhere):
+        assert np.sum(np.diff(cdf, prepend=0.0) * factor) == pytest.approx(1.0, rel=1e-9)
+    probability = [np.diff(cdf, prepend=0.0) for cdf, _ in (aimed, everywhere)]
+    assert probability[0][centre] < 0.8 * probability[1][centre]
 
 
 def test_the_completed_worley_mean_is_its_measured_value():
