@@ -12,9 +12,11 @@ level's by w, w rising from 0 to 1 across the band, so the sum the renderer read
 of ending at an edge.
 
 A coarse level cannot hold the noise's finest octaves: octaves with features under DETAIL of its voxel count as
-their mean (``Domain.detail_m``, read by ``layer.density``), and each voxel averages min(2^k, 8) heights (a box
-filter over its height), so a layer thinner than the voxel keeps its optical depth instead of falling between the
-voxel centres.  benchmarks/levels.py and tests/test_levels.py measure what this keeps of the mean density.
+their mean (``Domain.detail_m``, read by ``layer.density``), and each voxel averages min(2^k, 8) heights and
+ACROSS x ACROSS points across (a box filter over the voxel), so a layer thinner than the voxel keeps its optical
+depth instead of falling between the voxel centres, and a cloud about a voxel wide does not blink as the wind
+carries it between them.  tests/test_levels.py and benchmarks/shimmer.py measure what this keeps of the mean
+density and of the flicker between frames.
 """
 from __future__ import annotations
 
@@ -39,6 +41,11 @@ BLEND = 0.125           # the band where two levels cross-fade, as a fraction of
 MIN_BAND_VOXELS = 12.0     # every shipped sky (200 voxels across or more) has a wider band already
 DETAIL = 0.5            # a coarse level leaves out noise features under this fraction of its voxel
 MAX_LEVELS = 12
+# A coarse level's voxel averages ACROSS x ACROSS points across (and its heights, ``samples``).  Clouds about a
+# voxel wide, sampled at the voxel centres alone, blink as the wind carries them between centres: cumulus humilis
+# at 800 m voxels flickered 0.042 between frames with one point across, 0.014 with 2 x 2 (0.043 -> 0.028 at
+# 200 m), for four times the level's bake (README, Levels of detail: Shimmer).
+ACROSS = 2
 REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
 # Each level's light solve beyond level 0 traces this fraction of the inner level's photons.  0.5 until the sun's
 # photons aimed at the columns where a level's light is read (light_solve.read_columns), which lowered levels 1-3's
@@ -250,16 +257,16 @@ def bake(levels: list[Level], bake_one: Callable[[Sky], BakeResult]) -> list[tup
 
 
 def samples(number: int) -> tuple[int, int]:
-    """Samples per voxel of level ``number``, across and along z: one across (the noise finer than the voxel is
-    left out instead, ``detail_m``: four across cost four times the bake and kept the mean no better than the
-    sampling noise of the levels' columns), and as many heights as level-0 voxels span it, at most 8."""
-    return (1, 1) if number == 0 else (1, min(2 ** number, 8))
+    """Samples per voxel of level ``number``, across (each way) and along z: ACROSS across, and as many heights
+    as level-0 voxels span it, at most 8; level 0 samples its voxel centres."""
+    return (1, 1) if number == 0 else (ACROSS, min(2 ** number, 8))
 
 
-def _filtered(level: Level, bake_one: Callable[[Sky], BakeResult]) -> BakeResult:
-    """The level's bake averaged over samples() points per voxel: bakes of the same grid shifted by fractions of a
-    voxel, summed brick by brick (a box filter over the voxel)."""
-    across, heights = samples(level.number)
+def _filtered(level: Level, bake_one: Callable[[Sky], BakeResult],
+              per_voxel: tuple[int, int] | None = None) -> BakeResult:
+    """The level's bake averaged over samples() points per voxel (or ``per_voxel``, across and heights): bakes of
+    the same grid shifted by fractions of a voxel, summed brick by brick (a box filter over the voxel)."""
+    across, heights = per_voxel or samples(level.number)
     d = level.sky.domain
     if across * heights == 1:
         return bake_one(level.sky)
