@@ -241,11 +241,12 @@ def light_places(places: list[np.ndarray]) -> list[np.ndarray]:
 
 
 @njit(cache=True)
-def _column_weights(r: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+def column_weights(r: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray, light: bool = False) -> None:
+    """out[m, i, j]: the level's weight (or, ``light``, its light's weight) at (x[m, i], y[m, j])."""
     for m in range(out.shape[0]):
         for i in range(out.shape[1]):
             for j in range(out.shape[2]):
-                out[m, i, j] = weight(r, x[m, i], y[m, j])
+                out[m, i, j] = light_weight(r, x[m, i], y[m, j]) if light else weight(r, x[m, i], y[m, j])
 
 
 def bake(levels: list[Level], bake_one: Callable[[Sky], BakeResult]) -> list[tuple[Level, BakeResult]]:
@@ -311,7 +312,7 @@ def _weighted(result: BakeResult, level: Level) -> BakeResult:
     x = d.x[0] + result.origins[:, 0:1] * d.voxel_size + local          # (M, 8) column centres
     y = d.y[0] + result.origins[:, 1:2] * d.voxel_size + local
     w = np.empty((len(x), BRICK, BRICK))
-    _column_weights(record(level), x, y, w)
+    column_weights(record(level), x, y, w)
     sigma = result.sigma * w.astype(np.float32)[..., None]
     keep = sigma.reshape(len(sigma), -1).max(axis=1) > 0
     return dataclasses.replace(result, origins=result.origins[keep], sigma=np.ascontiguousarray(sigma[keep]),

@@ -606,20 +606,15 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
 
 
-@njit(cache=True)
-def _light_columns(place: np.ndarray, origin: np.ndarray, cell: float, out: np.ndarray) -> None:
-    for i in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            out[i, j] = levels.light_weight(place, origin[0] + (i + 0.5) * cell, origin[1] + (j + 0.5) * cell)
-
-
 def read_columns(place: np.ndarray, grid: LightGrid) -> np.ndarray:
     """(nx, ny): 1 on the columns of cells whose light a camera sample reads with a weight above 0 (a level's
     light beyond its band is another level's), and their neighbours (a sample reads between cell centres); 0
     elsewhere."""
     nx, ny, _ = grid.sigma.shape
-    weight = np.zeros((nx + 2, ny + 2))
-    _light_columns(np.asarray(place, float), grid.origin - np.array([grid.cell, grid.cell, 0.0]), grid.cell, weight)
+    x, y = (grid.origin[a] + (np.arange(-1, n + 1) + 0.5) * grid.cell for a, n in ((0, nx), (1, ny)))
+    weight = np.zeros((1, nx + 2, ny + 2))
+    levels.column_weights(np.asarray(place, float), x[None, :], y[None, :], weight, True)
+    weight = weight[0]
     read = np.zeros((nx, ny))
     for a in range(3):
         for b in range(3):
