@@ -35,8 +35,8 @@ REFERENCE = RESULTS / "scattering_reference.json"
 G = 0.85
 THICKNESS, BASE, WIDTH = 1000.0, 2000.0, 8000.0
 # A thin slab's light reaches its middle from far away: its side faces let in light that an infinite slab does not
-# have, and its edges cut off light that an infinite one sends in.  Measured at 8 / 16 / 24 km wide (README,
-# Multiple scattering, Slabs): tau 1 at 10 deg reflected +11.6 / +2.3 / +0.6 %, at 45 deg -4.1 / +1.2 / +0.2 %;
+# have, and its edges cut off light that an infinite one sends in.  Measured at 8 / 16 / 24 km wide
+# (docs/measurements.md, Slabs): tau 1 at 10 deg reflected +11.6 / +2.3 / +0.6 %, at 45 deg -4.1 / +1.2 / +0.2 %;
 # tau 4 at 10 deg +11.6 / +4.2 / +2.3 %.
 THIN_TAU, THIN_WIDTH = 4.0, 24000.0
 TAUS = (1.0, 4.0, 16.0, 64.0)

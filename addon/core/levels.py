@@ -49,7 +49,8 @@ ACROSS = 2
 REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
 # Each level's light solve beyond level 0 traces this fraction of the inner level's photons.  0.5 until the sun's
 # photons aimed at the columns where a level's light is read (light_solve.read_columns), which lowered levels 1-3's
-# noise as 1.2-1.6 times the photons would have (the 400 km sky, README); at 0.42 their noise is what it was.
+# noise as 1.2-1.6 times the photons would have (the 400 km sky, docs/measurements.md); at 0.42 their noise is what
+# it was.
 PHOTONS = 0.42
 # A level's light (its light solve's field) hands over to the next level's across a band from BLEND inside its
 # edge to LIGHT_OUT of its half-width outside it (inside its solve's box: LIGHT_OUT < REACH), wider than the

@@ -53,7 +53,7 @@ MAX_EVENTS = 1_000_000          # a photon's scatterings and reflections are cap
 # Deep: the quality preset's light_deep_paths transport mean free paths (1 / (sigma (1 - g))) from the cloud's
 # thin parts at least (LightGrid.deep).  Near a face the similar medium's isotropic steps misplace the light that
 # leaves the cloud: switched on after 30 scatterings anywhere, slabs of optical depth 16 and 64 reflected 7 % too
-# little (README, Multiple scattering).  Counting the scatterings in a row keeps a photon that enters the deep part
+# little (docs/measurements.md, Slabs).  Counting the scatterings in a row keeps a photon that enters the deep part
 # from losing its direction there at once.
 SIMILARITY_ORDER = 30
 # The tally weighs a photon's path by the cloud's phase function averaged over a cone of this radius about the
