@@ -167,6 +167,28 @@ def test_a_level_boundary_shows_no_seam(scattering):
     assert steps[60.0][0] < steps[60.0][1], steps                # no seam with them
 
 
+def test_level_0s_light_keeps_the_cells_of_its_sky_without_levels(monkeypatch):
+    """Level 0's light solve reaches past its rectangle (levels.reach), and at the preset's cap on cells its cells
+    came out coarser than its sky's without levels, which darkened the clouds near a camera at the domain's edge
+    (the 400 km mixed sky: 378 m against 300 m).  Its cap now grows with its box: at a cap that the sky alone
+    meets, level 0's cells are the sky's; the level beyond keeps the preset's cap."""
+    solved = []
+    solve = LS.solve
+    monkeypatch.setattr(LS, "solve", lambda *a, **k: solved.append(solve(*a, **k)) or solved[-1])
+    overrides = {"light_max_mcells": 0.01, "light_photons_m": 0.02}
+    cells = {}
+    for horizon in (0.0, 10.0):
+        solved.clear()
+        scene = from_sky.scene(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": horizon}}))
+        R.render(scene, R.RenderSettings(quality="default", preset_overrides=overrides), 8, 8)
+        cells[horizon] = [f.cell for f in solved]
+        # each axis rounds up to whole cells: a few per cent over the cap
+        assert all(np.prod(f.values.shape[:3]) <= 0.01e6 * (2.25 if n == 0 and horizon else 1.0) * 1.2
+                   for n, f in enumerate(solved))
+    assert len(cells[10.0]) == 2 and cells[0.0][0] > 300.0            # the cap binds: cells over 3 voxels
+    assert cells[10.0][0] == pytest.approx(cells[0.0][0], rel=0.03), cells     # at the cap alone: 1.31 times
+
+
 def test_a_bake_with_levels_writes_a_file_per_level(tmp_path):
     (tmp_path / "sheet.toml").write_text(
         '[domain]\nx = [-2000.0, 2000.0]\ny = [-2000.0, 2000.0]\nz = [0.0, 5000.0]\nvoxel_size = 100.0\n'

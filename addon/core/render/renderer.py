@@ -343,6 +343,20 @@ def precompute(scene: RenderScene, settings: RenderSettings, packed: PackedVolum
     return lighting, shadow, ground, st
 
 
+def _reach_share(number: int, place: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> float:
+    """How many times the preset's cap on light cells a level's solve gets: level 0 keeps the cells of its sky
+    without levels, so its cap grows with its box (levels.reach) over its rectangle.  At the preset's cap over
+    the wider box its cells were coarser (378 m against 300 m on the 400 km mixed sky), and the clouds over the
+    sky's camera came out 25 % darker than without levels, 7 % with these cells (docs/measurements.md).  The
+    levels beyond meet the cap with their own voxels' cells."""
+    if number > 0:
+        return 1.0
+    lo, hi = box
+    rect = min(place[levels.X1], hi[0]) - max(place[levels.X0], lo[0])
+    rect *= min(place[levels.Y1], hi[1]) - max(place[levels.Y0], lo[1])
+    return max(1.0, float((hi[0] - lo[0]) * (hi[1] - lo[1]) / rect)) if rect > 0.0 else 1.0
+
+
 def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lighting, packed: PackedVolumes,
                  model: Model | None, ground: Ground, sky_irradiance: np.ndarray,
                  preset: dict[str, float | str]) -> Lighting:
@@ -370,7 +384,8 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
             box, voxel, level_preset = None, packed.min_voxel, preset
             if scene.levels:
                 box, voxel = levels.reach(place, packed.clouds.box_min, packed.clouds.box_max), place[levels.VOXEL]
-                level_preset = {**preset, "light_photons_m": preset["light_photons_m"] * levels.photons(number)}
+                level_preset = {**preset, "light_photons_m": preset["light_photons_m"] * levels.photons(number),
+                                "light_max_mcells": preset["light_max_mcells"] * _reach_share(number, place, box)}
             fields.append(light_solve.solve(packed.clouds, model, voxel, camera, lighting.sun_direction,
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
                                             ph.mean_cosine(p, 20001), level_preset, ground_z,
