@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from addon.core import bake, genres, levels, noise, vdb
+from addon.core import bake, coverage, genres, levels, noise, vdb
 from addon.core import sky as sky_mod
 from addon.core.render import from_sky
 from addon.core.render import integrator as it
@@ -106,8 +106,11 @@ def test_a_coarse_level_keeps_the_mean_density_of_the_fine_grid(genre):
                            "genres": {genre: {"coverage": 1.0}}})
     fine = bake.bake(s)
     coarse = dataclasses.replace(s.domain, voxel_size=200.0, detail_m=levels.DETAIL * 200.0)
-    filtered = levels._filtered(levels.Level(1, dataclasses.replace(s, domain=coarse), None, False), bake.bake)
+    parts = []
+    filtered = levels._filtered(levels.Level(1, dataclasses.replace(s, domain=coarse), None, False),
+                                lambda sky, **kw: parts.append(bake.bake(sky, **kw)) or parts[-1])
     point = bake.bake(dataclasses.replace(s, domain=coarse))
+    assert np.allclose(filtered.dense()[0], np.mean([p.dense()[0] for p in parts], axis=0), rtol=1e-6, atol=0.0)
     total = float(fine.sigma.astype(float).sum()) * 100.0 ** 3
     assert total > 0 and filtered.stats["samples_per_voxel"] == levels.ACROSS ** 2 * 2
     assert float(filtered.sigma.astype(float).sum()) * 200.0 ** 3 == pytest.approx(total, rel=0.01)
@@ -187,6 +190,34 @@ def test_level_0s_light_keeps_the_cells_of_its_sky_without_levels(monkeypatch):
                    for n, f in enumerate(solved))
     assert len(cells[10.0]) == 2 and cells[0.0][0] > 300.0            # the cap binds: cells over 3 voxels
     assert cells[10.0][0] == pytest.approx(cells[0.0][0], rel=0.03), cells     # at the cap alone: 1.31 times
+
+
+def test_a_bake_with_levels_leaves_out_what_their_weights_remove_and_shows_its_progress(monkeypatch):
+    """A level's bakes skip the bricks its weight removes (the inside of the level it surrounds, but for the
+    band) and share their procedural coverage, with the same levels as bakes of every brick, each computing its
+    own coverage; the progress runs once from 0 to 1 over all levels."""
+    sky = sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": 20.0}, "genres": {"altostratus": {
+        "coverage": {"source": "procedural", "amount": 0.6, "scale_m": 6000.0}}}})
+    calls = []
+    skipping = bake.bake(sky, progress=lambda fraction, message: calls.append((fraction, message)))
+    assert coverage._procedural_columns.cache_info().currsize == 0          # released after the bake
+    monkeypatch.setattr(levels, "_seen", lambda level: lambda origins: np.ones(len(origins), bool))
+    monkeypatch.setattr(coverage, "_procedural_columns", coverage._procedural_columns.__wrapped__)
+    monkeypatch.setattr(coverage, "release", lambda: None)
+    everything = bake.bake(sky)
+    assert len(skipping.levels) == len(everything.levels) == 2
+    for a, b in zip([skipping] + [r for _, r in skipping.levels], [everything] + [r for _, r in everything.levels]):
+        assert np.array_equal(a.origins, b.origins) and np.array_equal(a.sigma, b.sigma)
+        assert np.array_equal(a.mu, b.mu)
+    evaluated = [[r.stats["bricks_evaluated"] for _, r in result.levels] for result in (skipping, everything)]
+    assert all(a < b for a, b in zip(*evaluated)), evaluated
+    fractions = [f for f, _ in calls]
+    assert np.all(np.diff(fractions) >= 0.0) and fractions[-1] == pytest.approx(1.0)
+    assert [m.split(":")[0] for _, m in calls[:1] + calls[-2:-1]] == ["level 0", "level 2"]
+    bricks = len(skipping.origins) + sum(len(r.origins) for _, r in skipping.levels)
+    assert calls[-1] == (1.0, f"{bricks} bricks in 3 levels")
+    # level 0 is one bake of 600 k voxels, levels 1 and 2 eight of 300 k and 16 of 150 k
+    assert max(f for f, m in calls if m.startswith("level 0:")) == pytest.approx(0.6 / 5.4)
 
 
 def test_a_bake_with_levels_writes_a_file_per_level(tmp_path):

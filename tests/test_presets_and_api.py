@@ -1,5 +1,6 @@
 """Inside Blender: the shipped presets, Save Sky File's round trip, the scripting API and the command line."""
 import math
+import re
 import subprocess
 import sys
 
@@ -159,7 +160,9 @@ def test_a_headless_operator_bake_prints_its_progress_on_stderr(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code, str(REPO), str(REPO / "examples" / "genres" / "stratus.toml"),
                            str(tmp_path / "sky.vdb")], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "baking 100.0%  frame 1: stratus: 25/25 bricks" in proc.stderr        # the command line's line
+    # the command line's line: the preset's levels of detail, level 0 first
+    assert "frame 1: level 0: stratus: 25/25 bricks" in proc.stderr
+    assert re.search(r"baking 100\.0%  frame 1: \d+ bricks in \d+ levels", proc.stderr), proc.stderr[-500:]
 
 
 def test_the_command_line_is_a_blender_command_with_a_version(blender, capsys, tmp_path):

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -550,35 +551,64 @@ def _merge(parts: list[_Part], shape: tuple[int, int, int], winds: list | None =
 
 
 def bake(sky: Sky, progress: Callable | None = None, should_cancel: Callable | None = None, dense: bool = False,
-         chunk_bricks: int = 1024, cache: BakeCache | None = None, velocity: bool = False) -> BakeResult:
+         chunk_bricks: int = 1024, cache: BakeCache | None = None, velocity: bool = False,
+         bricks: Callable[[np.ndarray], np.ndarray] | None = None) -> BakeResult:
     """Evaluate the sky.  ``progress(fraction, message)`` is called between chunks;
     ``should_cancel()`` returning True raises BakeCancelled.  ``dense`` turns all culling off.
     ``cache`` (a BakeCache) reuses the parts of the previous bake whose inputs did not change.  ``velocity``
     also returns the winds carrying the clouds (BakeResult.velocity).  With ``[domain] horizon_km`` the result is
     level 0 and holds the coarser levels (BakeResult.levels; levels.py); the cache keeps each level's parts
-    beside level 0's."""
-    if not sky.domain.horizon_km:
-        return _bake_domain(sky, progress, should_cancel, dense, chunk_bricks, cache, velocity)
+    beside level 0's.  Without, ``bricks(origins)`` (the bricks' voxel indices, (B, 3)) may say which bricks
+    to evaluate (True), the others staying empty: a level of detail leaves out what its weight removes."""
+    try:
+        if not sky.domain.horizon_km:
+            return _bake_domain(sky, progress, should_cancel, dense, chunk_bricks, cache, velocity, bricks)
+        return _bake_levels(sky, progress, should_cancel, dense, chunk_bricks, cache, velocity)
+    finally:
+        coverage_mod.release()
+
+
+def _bake_levels(sky: Sky, progress: Callable | None, should_cancel: Callable | None, dense: bool,
+                 chunk_bricks: int, cache: BakeCache | None, velocity: bool) -> BakeResult:
+    """``bake`` of a sky with levels of detail."""
     t0 = time.perf_counter()
     planned = levels.plan(sky)
     first = planned[0].sky.domain
+    # Progress goes by each level's voxels times its bakes (levels.bakes): the coarse levels, 8 to 32 shifted bakes
+    # each, take most of the time.
+    work = {lv.sky.domain.voxel_size: (lv.number, math.prod(lv.sky.domain.shape())) for lv in planned}
+    total = sum(voxels * levels.bakes(number) for number, voxels in work.values())
+    done = 0.0
 
-    def bake_one(s: Sky) -> BakeResult:
+    def bake_one(s: Sky, bricks: Callable | None = None) -> BakeResult:
+        nonlocal done
         own = s.domain == first
         part_cache = cache if own or cache is None else cache.child(repr(s.domain))
-        return _bake_domain(s, progress if own else None, should_cancel, dense, chunk_bricks, part_cache, velocity)
+        number, voxels = work[s.domain.voxel_size]
+        start, share = done / total, voxels / total
+        part_progress = None if progress is None else (
+            lambda f, message: progress(start + f * share, f"level {number}: {message}"))
+        result = _bake_domain(s, part_progress, should_cancel, dense, chunk_bricks, part_cache, velocity, bricks)
+        done += voxels
+        return result
     (_, core), *outer = levels.bake(planned, bake_one)
     core.levels, core.level = outer, planned[0]
     core.stats = {**core.stats, "seconds": time.perf_counter() - t0, "levels": len(outer),
                   "voxels_active_levels": [int(np.count_nonzero(r.sigma)) for _, r in outer]}
+    if progress is not None:
+        progress(1.0, f"{len(core.origins) + sum(len(r.origins) for _, r in outer)} bricks in {len(planned)} levels")
     return core
 
 
 def _bake_domain(sky: Sky, progress: Callable | None, should_cancel: Callable | None, dense: bool,
-                 chunk_bricks: int, cache: BakeCache | None, velocity: bool) -> BakeResult:
+                 chunk_bricks: int, cache: BakeCache | None, velocity: bool,
+                 bricks: Callable | None = None) -> BakeResult:
     """``bake`` of one domain."""
     t0 = time.perf_counter()
     p = dense_plan(sky) if dense else plan(sky)
+    if bricks is not None and len(p.origins):
+        keep = bricks(p.origins)
+        p = replace(p, origins=p.origins[keep], masks=p.masks[keep])
     _check_budget(sky, p.memory_bytes)
     units = _units(p, dense, keyed=cache is not None)
     known = {u.key: cache.get(u.key) for u in units} if cache is not None else {}

@@ -29,21 +29,38 @@ class CoverageError(ValueError):
 def _procedural(cov: Coverage, domain: Domain, seed: int, stream: int, shift: tuple[float, float]) -> np.ndarray:
     """Perlin fBm over x-y, thresholded so that about ``amount`` of the plane is covered."""
     xs, ys = maps.column_centres(domain)
-    gx, gy = np.meshgrid((xs - shift[0]) / cov.scale_m, (ys - shift[1]) / cov.scale_m, indexing="ij")
+    return _procedural_columns(float(cov.scale_m), float(cov.amount), float(cov.softness), seed, stream,
+                               (float(shift[0]), float(shift[1])), xs.tobytes(), ys.tobytes())
+
+
+# A coarse level's bakes at heights shifted by fractions of its voxel share their columns (levels._filtered):
+# without the cache their coverage took a quarter of a 400 km sky's bake.  bake.bake releases it after each bake.
+@functools.lru_cache(maxsize=8)
+def _procedural_columns(scale_m: float, amount: float, softness: float, seed: int, stream: int,
+                        shift: tuple[float, float], xs: bytes, ys: bytes) -> np.ndarray:
+    gx, gy = np.meshgrid((np.frombuffer(xs) - shift[0]) / scale_m, (np.frombuffer(ys) - shift[1]) / scale_m,
+                         indexing="ij")
     pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, 0.37)], axis=1)
     field = noise.fbm_perlin_points(pts, octaves=4, seed=seed, stream=stream).reshape(gx.shape)
     # The threshold comes from a fixed sample of the noise, so it does not depend on the domain.
     ref = np.random.default_rng(12345).uniform(-500.0, 500.0, (4096, 3))
     ref[:, 2] = 0.37
     ref_field = noise.fbm_perlin_points(ref, octaves=4, seed=seed, stream=stream)
-    if cov.amount <= 0.0:
-        return np.zeros_like(field)
-    if cov.amount >= 1.0:
-        return np.ones_like(field)
-    threshold = np.quantile(ref_field, 1.0 - cov.amount)
-    width = max(cov.softness * 0.25, 1e-6)
-    t = np.clip((field - threshold) / width + 0.5, 0.0, 1.0)
-    return t * t * (3 - 2 * t)
+    if amount <= 0.0:
+        field = np.zeros_like(field)
+    elif amount >= 1.0:
+        field = np.ones_like(field)
+    else:
+        threshold = np.quantile(ref_field, 1.0 - amount)
+        t = np.clip((field - threshold) / max(softness * 0.25, 1e-6) + 0.5, 0.0, 1.0)
+        field = t * t * (3 - 2 * t)
+    field.setflags(write=False)
+    return field
+
+
+def release() -> None:
+    """Forget the procedural coverage kept for the bakes of one sky (its levels' shifted bakes)."""
+    _procedural_columns.cache_clear()
 
 
 @functools.lru_cache(maxsize=64)

@@ -250,12 +250,30 @@ def column_weights(r: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray,
                 out[m, i, j] = light_weight(r, x[m, i], y[m, j]) if light else weight(r, x[m, i], y[m, j])
 
 
-def bake(levels: list[Level], bake_one: Callable[[Sky], BakeResult]) -> list[tuple[Level, BakeResult]]:
+def bake(levels: list[Level], bake_one: Callable[..., BakeResult]) -> list[tuple[Level, BakeResult]]:
     """Every level (``plan``) with its bake, level 0 first, each weighted for its place (``weight``) and each
-    coarse level averaged over its voxels' heights; ``bake_one(sky)`` bakes one domain."""
+    coarse level averaged over its voxels' heights; ``bake_one(sky, bricks=...)`` bakes one domain (``bake.bake``)."""
     if len(levels) == 1:
         return [(levels[0], bake_one(levels[0].sky))]
     return [(level, _weighted(_filtered(level, bake_one), level)) for level in levels]
+
+
+def _brick_weights(level: Level, origins: np.ndarray) -> np.ndarray:
+    """(M, 8, 8): the level's weight at the voxel columns of the bricks at ``origins`` (voxel indices in its
+    domain)."""
+    d = level.sky.domain
+    local = (np.arange(BRICK) + 0.5) * d.voxel_size
+    x = d.x[0] + origins[:, 0:1] * d.voxel_size + local          # (M, 8) column centres
+    y = d.y[0] + origins[:, 1:2] * d.voxel_size + local
+    w = np.empty((len(origins), BRICK, BRICK))
+    column_weights(record(level), x, y, w)
+    return w
+
+
+def _seen(level: Level) -> Callable[[np.ndarray], np.ndarray]:
+    """Which bricks (by origin) the level's weight leaves anything of: the inside of the level it surrounds is
+    about a fifth of a ring's bricks, and ``_weighted`` would drop them all."""
+    return lambda origins: _brick_weights(level, origins).reshape(len(origins), -1).max(axis=1) > 0.0
 
 
 def samples(number: int) -> tuple[int, int]:
@@ -264,14 +282,21 @@ def samples(number: int) -> tuple[int, int]:
     return (1, 1) if number == 0 else (ACROSS, min(2 ** number, 8))
 
 
-def _filtered(level: Level, bake_one: Callable[[Sky], BakeResult],
+def bakes(number: int) -> int:
+    """How many bakes of shifted grids make level ``number`` (``samples``)."""
+    across, heights = samples(number)
+    return across * across * heights
+
+
+def _filtered(level: Level, bake_one: Callable[..., BakeResult],
               per_voxel: tuple[int, int] | None = None) -> BakeResult:
     """The level's bake averaged over samples() points per voxel (or ``per_voxel``, across and heights): bakes of
     the same grid shifted by fractions of a voxel, summed brick by brick (a box filter over the voxel)."""
     across, heights = per_voxel or samples(level.number)
     d = level.sky.domain
+    seen = _seen(level)
     if across * heights == 1:
-        return bake_one(level.sky)
+        return bake_one(level.sky, bricks=seen)
 
     def offset(j: int, n: int) -> float:
         return ((j + 0.5) / n - 0.5) * d.voxel_size
@@ -282,19 +307,22 @@ def _filtered(level: Level, bake_one: Callable[[Sky], BakeResult],
                 dx, dy, dz = offset(i, across), offset(j, across), offset(k, heights)
                 domain = dataclasses.replace(d, x=(d.x[0] + dx, d.x[1] + dx), y=(d.y[0] + dy, d.y[1] + dy),
                                              z=(d.z[0] + dz, d.z[1] + dz))
-                parts.append(bake_one(dataclasses.replace(level.sky, domain=domain)))
+                parts.append(bake_one(dataclasses.replace(level.sky, domain=domain), bricks=seen))
     origins = np.concatenate([p.origins for p in parts])
     keys, where = np.unique(origins, axis=0, return_inverse=True)
     where = where.reshape(-1)
+    rows = np.split(where, np.cumsum([len(p.origins) for p in parts])[:-1])
+    winds = all(p.velocity is not None for p in parts)      # the winds, weighted by sigma as within a bake
     sigma = np.zeros((len(keys), BRICK, BRICK, BRICK), np.float64)
     sigma_mu = np.zeros_like(sigma)
-    np.add.at(sigma, where, np.concatenate([p.sigma for p in parts]))
-    np.add.at(sigma_mu, where, np.concatenate([p.sigma * p.mu for p in parts]))
+    velocity = np.zeros(sigma.shape + (3,), np.float64) if winds else None
+    for p, r in zip(parts, rows):       # a part's bricks are distinct: plain indexed sums (np.add.at was a
+        sigma[r] += p.sigma             # quarter of a 400 km sky's bake)
+        sigma_mu[r] += p.sigma * p.mu
+        if winds:
+            velocity[r] += p.sigma[..., None] * p.velocity
     mu = np.divide(sigma_mu, sigma, out=np.zeros_like(sigma), where=sigma > 0)
-    velocity = None
-    if all(p.velocity is not None for p in parts):      # the winds, weighted by sigma as within a bake
-        velocity = np.zeros(sigma.shape + (3,), np.float64)
-        np.add.at(velocity, where, np.concatenate([p.sigma[..., None] * p.velocity for p in parts]))
+    if winds:
         np.divide(velocity, sigma[..., None], out=velocity, where=sigma[..., None] > 0)
         velocity = velocity.astype(np.float32)
     first = parts[0]
@@ -308,13 +336,7 @@ def _weighted(result: BakeResult, level: Level) -> BakeResult:
     """The bake with sigma multiplied by the level's weight at each voxel column; bricks left empty are dropped."""
     if not len(result.origins):
         return result
-    d = result.sky.domain
-    local = (np.arange(BRICK) + 0.5) * d.voxel_size
-    x = d.x[0] + result.origins[:, 0:1] * d.voxel_size + local          # (M, 8) column centres
-    y = d.y[0] + result.origins[:, 1:2] * d.voxel_size + local
-    w = np.empty((len(x), BRICK, BRICK))
-    column_weights(record(level), x, y, w)
-    sigma = result.sigma * w.astype(np.float32)[..., None]
+    sigma = result.sigma * _brick_weights(level, result.origins).astype(np.float32)[..., None]
     keep = sigma.reshape(len(sigma), -1).max(axis=1) > 0
     return dataclasses.replace(result, origins=result.origins[keep], sigma=np.ascontiguousarray(sigma[keep]),
                                mu=result.mu[keep], velocity=None if result.velocity is None else result.velocity[keep])
