@@ -272,8 +272,13 @@ def _brick_weights(level: Level, origins: np.ndarray) -> np.ndarray:
 
 def _seen(level: Level) -> Callable[[np.ndarray], np.ndarray]:
     """Which bricks (by origin) the level's weight leaves anything of: the inside of the level it surrounds is
-    about a fifth of a ring's bricks, and ``_weighted`` would drop them all."""
-    return lambda origins: _brick_weights(level, origins).reshape(len(origins), -1).max(axis=1) > 0.0
+    about a fifth of a ring's bricks, and ``_weighted`` would drop them all.  The weight goes by column, so one
+    answer per column of bricks serves the level's shifted bakes, which share its grid's shape."""
+    nx, ny, _ = level.sky.domain.shape()
+    bx, by = np.meshgrid(np.arange(0, nx, BRICK), np.arange(0, ny, BRICK), indexing="ij")
+    columns = np.stack([bx.ravel(), by.ravel(), np.zeros(bx.size, np.int64)], axis=1)
+    seen = (_brick_weights(level, columns).reshape(len(columns), -1).max(axis=1) > 0.0).reshape(bx.shape)
+    return lambda origins: seen[origins[:, 0] // BRICK, origins[:, 1] // BRICK]
 
 
 def samples(number: int) -> tuple[int, int]:
