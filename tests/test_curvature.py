@@ -74,6 +74,39 @@ def test_the_clouds_frame_is_the_altitude_over_the_curved_ground_along_the_radiu
         np.testing.assert_allclose(it.cloud_frame(on, *world), corner, atol=1e-5)
 
 
+def _altitude(points: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(points + [0.0, 0.0, RADIUS], axis=-1) - RADIUS
+
+
+@pytest.mark.parametrize("height", [2.0, 1200.0, 5000.0, 15000.0])
+def test_a_rays_span_in_the_clouds_heights_holds_every_point_between_them_and_starts_and_ends_on_them(height):
+    # The clouds of a wide curved sky lie 1-12 km up; their world box reaches 3 km below the ground near its
+    # middle, so rays there are clipped to the shell of those altitudes as well.
+    on, bottom, top = _settings("on"), 1000.0, 12000.0
+    assert it.shell_span(_settings("off"), (0.0, 0.0, height), (0.0, 0.6, -0.8), bottom, top) == (-math.inf,
+                                                                                                 math.inf)
+    t = np.linspace(0.0, 2.5e6, 2_500_001)
+    origin = np.array([30e3, -40e3, height])
+    checked = 0
+    for elevation in (-90.0, -10.0, -1.0, -0.1, 0.0, 0.3, 2.0, 30.0, 90.0):
+        e = math.radians(elevation)
+        d = np.array([0.6 * math.cos(e), 0.8 * math.cos(e), math.sin(e)])
+        s0, s1 = it.shell_span(on, tuple(origin), tuple(d), bottom, top)
+        ground = atm.ray_sphere(*origin, *d, RADIUS)[0]
+        ground = ground if ground >= 0.0 else math.inf          # the render ends the ray there
+        altitude = _altitude(origin + t[:, None] * d)
+        within = t[(altitude >= bottom) & (altitude <= top) & (t <= ground)]
+        if within.size == 0:
+            assert s0 > min(s1, ground), elevation
+            continue
+        assert s0 <= within.min() + 1.0 and s1 >= within.max() - 1.0, elevation
+        for end in (s0, s1):
+            a = _altitude(origin + end * d)
+            assert (end == 0.0 and bottom <= height <= top) or min(abs(a - bottom), abs(a - top)) < 0.01, end
+        checked += 1
+    assert checked >= 2
+
+
 @pytest.mark.parametrize("height, look_deg, elevations", [(2.0, 8.0, (0.4, 20.0)), (3000.0, -6.0, (-16.0, -2.0))],
                          ids=["from_below", "from_above"])
 def test_a_layer_seen_towards_the_horizon_follows_the_curved_ground(height, look_deg, elevations):

@@ -185,6 +185,25 @@ def world_box(settings: Settings, lo: np.ndarray | tuple, hi: np.ndarray | tuple
             (max(hi[0], hi[0] * out), max(hi[1], hi[1] * out), hi[2]))
 
 
+@njit(inline="always", cache=True)
+def shell_span(settings: Settings, o: tuple[float, float, float], d: tuple[float, float, float], lo_z: float,
+               hi_z: float) -> tuple[float, float]:
+    """With the curvature on, the distances along a ray from its first to its last point between the altitudes
+    lo_z and hi_z (the clouds' frame's z; (inf, -inf) if it has none); everything when flat.  world_box reaches
+    down to where the clouds' bottom falls at their farthest corner, kilometres below the ground near the middle
+    of a wide sky, and a ray to the ground there would march the clouds' empty bricks instead of the air."""
+    if not settings.curvature:
+        return -math.inf, math.inf
+    a0, a1 = atm.ray_sphere(o[0], o[1], o[2], d[0], d[1], d[2], atm.R_GROUND + hi_z)
+    if a0 == math.inf or a1 < 0.0:
+        return math.inf, -math.inf
+    first = max(a0, 0.0)
+    zc = o[2] + atm.R_GROUND
+    if math.sqrt(o[0] * o[0] + o[1] * o[1] + zc * zc) - atm.R_GROUND < lo_z:
+        first = max(first, atm.ray_sphere(o[0], o[1], o[2], d[0], d[1], d[2], atm.R_GROUND + lo_z)[1])
+    return first, a1
+
+
 def cloud_values(clouds: Clouds, model: Model | None, x: float, y: float, z: float) -> tuple[float, float]:
     """Cloud sigma and mu at a point: from the model itself (``model`` a core.model.Model), or the grids (None)."""
 
@@ -743,7 +762,8 @@ def trace(o: tuple[float, float, float], d: tuple[float, float, float], clip: tu
     if settings.clouds and clouds.layout.shape[0] > 0:
         lo, hi = world_box(settings, clouds.box_min, clouds.box_max)
         c0, c1 = ray_box(o, d, lo, hi)
-        c0, c1 = max(c0, t_start), min(c1, t_end)
+        s0, s1 = shell_span(settings, o, d, clouds.box_min[2], clouds.box_max[2])
+        c0, c1 = max(c0, s0, t_start), min(c1, s1, t_end)
     steps = settings.atmosphere_steps
     if c0 < c1:
         # The air's steps between the parts before and after the clouds' box, as _march_air spreads them.
