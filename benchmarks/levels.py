@@ -4,8 +4,9 @@
 
 Each case runs in its own process (its peak memory is the process's): bake time, peak resident memory, active
 voxels over all levels, and the 1360x960 `default` render time from the sky's own camera and from the ground
-looking at the horizon.  Prints a table, writes benchmarks/results/levels.json and docs/horizon_400km.png (the
-400 km sky from the ground).
+looking at the horizon, with its precomputation (light solves, shadow volume) apart.  Quick cases compile or load
+the kernels first.  Prints a table and the widest sky's times over the narrowest's, writes
+benchmarks/results/levels.json and docs/horizon_400km.png (the 400 km sky from the ground).
 """
 import argparse
 import json
@@ -50,6 +51,7 @@ def case(width_km: int, size: tuple[int, int], picture: str | None) -> dict:
         t0 = time.perf_counter()
         out = R.render(scene, settings, *size)
         row[f"render_{view}_s"] = time.perf_counter() - t0
+        row[f"precompute_{view}_s"] = out.stats["precompute_seconds"]      # the light solves, the shadow volume
         if view == "ground" and picture:
             image.write(out, picture, exposure_ev=sky.render.exposure_ev)
     row["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
@@ -66,6 +68,8 @@ def main() -> None:
     if args.case is not None:
         print(json.dumps(case(args.case, size, args.picture)))
         return
+    for width in (40, 100):     # compile (or load) the kernels first, else the first case's times hold the compile
+        subprocess.run([sys.executable, __file__, "--case", str(width), "--quick"], capture_output=True, check=True)
     rows = []
     for width in CASES:
         if args.quick and width > 100:
@@ -78,7 +82,17 @@ def main() -> None:
         r = rows[-1]
         print(f"{r['width_km']:>4} km  levels {r['levels']}  bake {r['bake_s']:6.1f} s  peak {r['peak_rss_gb']:5.2f} GB"
               f"  active voxels {r['active_voxels']:>11,}  render (sky camera) {r['render_sky_camera_s']:6.1f} s"
-              f"  (ground) {r['render_ground_s']:6.1f} s", flush=True)
+              f"  (ground) {r['render_ground_s']:6.1f} s  of which precomputation {r['precompute_sky_camera_s']:5.1f}"
+              f" / {r['precompute_ground_s']:5.1f} s", flush=True)
+    first, last = rows[0], rows[-1]
+
+    def ratio(view: str, camera_pass: bool) -> float:
+        def seconds(r: dict) -> float:
+            return r[f"render_{view}_s"] - (r[f"precompute_{view}_s"] if camera_pass else 0.0)
+        return seconds(last) / seconds(first)
+    print("against the narrowest sky: " + ", ".join(
+        f"{view} {ratio(view, False):.2f}x (camera pass {ratio(view, True):.2f}x)"
+        for view in ("sky_camera", "ground")))
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / ("levels_quick.json" if args.quick else "levels.json")).write_text(json.dumps(
         {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(), "size": size, "rows": rows},
