@@ -49,6 +49,7 @@ def test_a_full_disk_during_a_bake_keeps_the_old_vdb_and_fails(tmp_path, sky_fil
     proc = run("bake", sky_files[1], "-o", out, file_size_limit=20000)
     assert proc.returncode != 0
     assert f"cannot write {out}" in proc.stderr and ".tmp" not in proc.stderr
+    assert len(proc.stderr) < 2000          # OpenVDB's own reader put a 1.4 GB name in its error
     assert out.read_bytes() == old
     assert leftovers(tmp_path) == []
 
@@ -63,6 +64,54 @@ def test_a_full_disk_during_a_render_keeps_the_old_image_and_fails(tmp_path, sky
     assert proc.returncode != 0 and f"cannot write {out}" in proc.stderr
     assert out.read_bytes() == old
     assert leftovers(tmp_path) == []
+
+
+def test_a_vdb_cut_short_is_refused_by_its_layout_before_openvdb_reads_it(tmp_path, small_sky):
+    """OpenVDB's writer does not report a full disk: under a file-size limit it leaves its grids' offsets unwritten,
+    and its reader then took 40 s and 1.4 GB to fail on such a file.  vdb.check_layout refuses it, and every file
+    cut short, from its header alone."""
+    good = vdb.write(bake.bake(small_sky), tmp_path / "good.vdb")
+    data = good.read_bytes()
+    limited = tmp_path / "limited.vdb"
+    code = ("import resource, signal\nfrom addon.core import bundled\nov = bundled.openvdb()\n"
+            f"grids, meta = ov.readAll({str(good)!r})\nsignal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+            "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n"
+            f"ov.write({str(limited)!r}, grids=grids, metadata=meta)\n")
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=120)
+    assert limited.stat().st_size == 20000 < len(data)
+    vdb.check_layout(good)
+    broken = [limited]
+    for n in (4, 30, 200, 600, len(data) // 2, len(data) - 1):
+        broken.append(tmp_path / f"cut{n}.vdb")
+        broken[-1].write_bytes(data[:n])
+    for path in broken:
+        with pytest.raises(ValueError, match="ends at byte|runs past|do not lie between"):
+            vdb.check_layout(path)
+        with pytest.raises(ValueError) as info:
+            vdb.read_all(path)
+        assert len(str(info.value)) < 300
+
+
+def test_the_layout_check_passes_the_vdbs_other_tools_write(tmp_path):
+    from addon.core import bundled
+    ov = bundled.openvdb()
+    grids = []
+    for kind, value in (("FloatGrid", 0.5), ("DoubleGrid", 0.25), ("BoolGrid", True), ("Int32Grid", 3),
+                        ("Vec3SGrid", (0.1, 0.2, 0.3)), ("FloatGrid", None)):
+        g = getattr(ov, kind)()
+        g.name = f"{kind.lower()}{len(grids)}"
+        if value is not None:
+            for ijk in ((0, 0, 0), (40, -7, 3), (-300, 12, 900)):
+                g.getAccessor().setValueOn(ijk, value)
+        grids.append(g)
+    grids[0].saveFloatAsHalf = True
+    written = {"many.vdb": dict(grids=grids, metadata={"name": "x", "scale": 2.5, "count": 4, "flag": True}),
+               "one.vdb": dict(grids=grids[:1]), "none.vdb": dict(grids=[])}
+    for name, args in written.items():
+        ov.write(str(tmp_path / name), **args)
+        vdb.check_layout(tmp_path / name)
+        read, _ = vdb.read_all(tmp_path / name)
+        assert {g.name: g.activeVoxelCount() for g in read} == {g.name: g.activeVoxelCount() for g in args["grids"]}
 
 
 def test_a_writer_that_fails_or_truncates_silently_is_caught(tmp_path, small_sky):

@@ -5,6 +5,7 @@ a ``velocity`` grid from the winds; the metadata says what was done (``units``, 
 add-on's own reader undoes it (``render.volumes.from_vdb``)."""
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -22,6 +23,8 @@ if TYPE_CHECKING:
 
 
 GENERATOR = "Multigenre Clouds"
+MAGIC = 0x56444220              # "VDB " at the start of every OpenVDB file
+UUID_VERSION = 218              # the first file version with today's header (a 36-character UUID)
 
 
 def metadata(result: BakeResult, export: Export = Export(), density_scale: float = 1.0) -> dict[str, float | str]:
@@ -125,8 +128,8 @@ def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: 
 
     def check(tmp: Path) -> None:
         try:
-            written, _ = vdb.readAll(str(tmp))
-        except Exception as exc:
+            written, _ = read_all(tmp)
+        except ValueError as exc:
             raise atomic.OutputError(f"cannot write {path}: the written file does not read back ({exc}); "
                                      f"is the disk full?") from exc
         counts = {g.name: g.activeVoxelCount() for g in written}
@@ -136,11 +139,60 @@ def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: 
     return atomic.replace(path, write_to, check)
 
 
+def read_all(path: Path | str) -> tuple[list, dict]:
+    """OpenVDB's readAll of ``path`` (its grids and metadata), once its layout holds (check_layout).  Raises
+    ValueError, with a short reason, for a file that does not read."""
+    check_layout(path)
+    try:
+        return bundled.openvdb().readAll(str(path))
+    except Exception as exc:
+        raise ValueError(str(exc)[:300]) from exc
+
+
+def check_layout(path: Path | str) -> None:
+    """Raise ValueError unless every length and offset in the file's header and grid descriptors lies inside the
+    file.  OpenVDB's reader trusts them: a file cut short by a full disk held a name of 1.4 GB, which the reader
+    spent 40 s and as much memory allocating before it failed.  Files older than UUID_VERSION, or written without
+    grid offsets (streamed), are left to the reader."""
+    size = Path(path).stat().st_size
+    with open(path, "rb") as f:
+        def take(n: int) -> bytes:
+            data = f.read(n)
+            if len(data) < n:
+                raise ValueError(f"the file ends at byte {size}, inside its header")
+            return data
+
+        def number(form: str) -> int:
+            return struct.unpack("<" + form, take(struct.calcsize(form)))[0]
+
+        def skip_sized() -> None:           # a string or a metadata value: its uint32 size, then its bytes
+            n = number("I")
+            if n > size - f.tell():
+                raise ValueError(f"a length of {n} bytes at byte {f.tell() - 4} runs past the file's end ({size})")
+            f.seek(n, 1)
+
+        if number("q") != MAGIC:
+            raise ValueError("not an OpenVDB file")
+        version, _, _ = number("I"), number("I"), number("I")      # file version, library major and minor
+        has_offsets = take(1)[0]
+        if version < UUID_VERSION or not has_offsets:
+            return
+        take(36)                                                    # the file's UUID
+        for _ in range(number("i")):                                # metadata: name, type name, value
+            skip_sized(), skip_sized(), skip_sized()
+        for _ in range(number("i")):                                # grids: name, type, instance parent, offsets
+            skip_sized(), skip_sized(), skip_sized()
+            grid, block, end = number("q"), number("q"), number("q")
+            if not f.tell() <= grid <= block <= end <= size:
+                raise ValueError(f"a grid's offsets {grid}-{end} do not lie between its header and the file's "
+                                 f"end ({size} bytes)")
+            f.seek(end)
+
+
 def read_dense(path: Path, shape: tuple[int, int, int] | None = None) -> tuple[dict[str, np.ndarray],
                dict[str, float | str]]:
     """Read ``density`` and ``mu`` back as dense arrays indexed from voxel (0, 0, 0), and the file metadata."""
-    vdb = bundled.openvdb()
-    grids, meta = vdb.readAll(str(path))
+    grids, meta = read_all(path)
     out = {}
     for g in grids:
         if shape is None:

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import njit
 
-from .. import bundled, levels, memory
+from .. import levels, memory
 from ..grid import BRICK
 from ..sky import UNITS
-from ..vdb import GENERATOR
+from ..vdb import GENERATOR, read_all
 from .records import TILE, VOLUME_LAYOUT, Clouds
 
 if TYPE_CHECKING:
@@ -235,12 +235,11 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     The file is read a chunk at a time and kept as the blocks that hold cloud, so memory follows its active
     voxels.  Errors name the file: one that is not a readable VDB, a density or mu grid that is not a scalar float
     grid, NaN or Inf values, or more cloud than ``budget_gb`` GiB can render."""
-    vdb = bundled.openvdb()
     if not Path(path).is_file():
         raise ValueError(f"{path}: no such VDB file")
     try:
-        grids, meta = vdb.readAll(str(path))
-    except Exception as exc:
+        grids, meta = read_all(path)
+    except ValueError as exc:
         raise ValueError(f"{path}: not a readable VDB file (truncated or corrupted?): {exc}") from exc
     by_name = {g.name: g for g in grids}
     if "density" not in by_name:
