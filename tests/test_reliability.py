@@ -1,12 +1,14 @@
 """Nothing lost: a full disk, a failing writer, a terminated run or numbers out of range never replace a good
 output with a bad one, never leave a temporary file, and never report success."""
 import errno
+import hashlib
 import os
 import resource
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,6 +138,33 @@ def test_a_writer_that_fails_or_truncates_silently_is_caught(tmp_path, small_sky
         assert str(out) in str(info.value)
         assert out.read_bytes() == old
         assert leftovers(tmp_path) == []
+
+
+def test_a_bake_with_levels_replaces_all_its_files_or_none(tmp_path):
+    """A failure in any one level's file (a full disk) leaves every file of the previous bake as it was: new levels
+    beside an old level 0 would render as one sky."""
+    sheet = {"domain": {"x": [-3000.0, 3000.0], "y": [-3000.0, 3000.0], "z": [0.0, 6000.0], "voxel_size": 100.0,
+                        "horizon_km": 12.0}, "genres": {"altostratus": {"coverage": 1.0}}}
+    old, new = (bake.bake(sky_mod.from_dict({**sheet, "seed": seed})) for seed in (1, 2))
+    out = tmp_path / "sky.vdb"
+    vdb.write(old, out)
+    files = sorted(tmp_path.glob("sky*.vdb"))
+    assert len(files) == 1 + len(old.levels) >= 3
+    def digests():
+        return {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in files}
+    before = digests()
+    from addon.core import bundled
+    for failing in files:
+        def writer(path, failing=failing, **kw):
+            if Path(path).name.startswith(f".{failing.name}."):
+                raise OSError(errno.ENOSPC, "No space left on device")
+            bundled.openvdb().write(path, **kw)
+        with pytest.raises(atomic.OutputError, match=f"cannot write {failing}: No space left"):
+            vdb.write(new, out, _write=writer)
+        assert digests() == before and leftovers(tmp_path) == []
+    vdb.write(new, out)
+    after = digests()
+    assert all(after[name] != before[name] for name in before) and leftovers(tmp_path) == []
 
 
 def test_a_terminated_render_keeps_the_old_image_and_leaves_nothing(tmp_path, sky_files):

@@ -1,4 +1,5 @@
-"""Outputs that are whole or absent: every file the project writes goes through ``replace``.
+"""Outputs that are whole or absent: every file the project writes goes through ``replace`` (``replace_all``
+for files that belong together).
 
 The data is written to a temporary file beside the target, flushed to the disk, read back by the caller's check,
 and only then renamed over the target.  A full disk, a writer that fails without saying so (OpenVDB's and
@@ -84,12 +85,39 @@ def check_writable(path: Path | str) -> Path:
 def replace(path: Path | str, write: Callable[[Path], object], check: Callable[[Path], None]) -> Path:
     """Write ``path`` through ``write(temporary)``, verify it with ``check(temporary)`` (which raises if the file
     is not whole), then rename it over ``path``.  Raises OutputError naming ``path`` on any failure."""
-    path = check_writable(path)
+    return replace_all([(path, write, check)])[0]
+
+
+Output = tuple[Path | str, Callable[[Path], object], Callable[[Path], None]]
+
+
+def replace_all(outputs: list[Output]) -> list[Path]:
+    """``replace`` for files that belong together (a bake's levels): every (path, write, check) is written and
+    checked before any is renamed, so a failure in one leaves all the previous files as they were."""
+    paths = [check_writable(path) for path, _, _ in outputs]
+    for path in paths:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: cannot make its folder ({_reason(exc)})") from exc
+        remove_stale_temporaries(path)
+    done: list[Path] = []
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: cannot make its folder ({_reason(exc)})") from exc
-    remove_stale_temporaries(path)
+        for path, (_, write, check) in zip(paths, outputs):
+            done.append(_written(path, write, check))
+        for tmp, path in zip(done, paths):
+            try:
+                os.replace(tmp, path)
+            except OSError as exc:
+                raise OutputError(f"cannot write {path}: {_reason(exc)}") from exc
+    finally:
+        for tmp in done:
+            tmp.unlink(missing_ok=True)         # the temporaries of a failure; renamed ones are gone already
+    return paths
+
+
+def _written(path: Path, write: Callable[[Path], object], check: Callable[[Path], None]) -> Path:
+    """The temporary for ``path``, written, flushed and checked; removed and an OutputError raised on failure."""
     tmp = temporary_path(path)
     try:
         write(tmp)
@@ -99,7 +127,6 @@ def replace(path: Path | str, write: Callable[[Path], object], check: Callable[[
             os.fsync(f.fileno())
         check(tmp)
         os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
     except OutputError:
         tmp.unlink(missing_ok=True)
         raise
@@ -108,7 +135,7 @@ def replace(path: Path | str, write: Callable[[Path], object], check: Callable[[
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
         raise OutputError(f"cannot write {path}: {_reason(exc)}") from exc
-    return path
+    return tmp
 
 
 def terminate_cleanly() -> None:

@@ -95,7 +95,7 @@ def write(result: BakeResult, path: Path, _write: Callable | None = None, export
     """Write ``result`` to ``path`` atomically (``atomic.replace``): the file is read back and its grids' active
     voxels counted before it replaces ``path``; on any failure an existing ``path`` is left as it was.  A bake
     with levels of detail writes each level beside it (``levels.level_path``: sky.lod1.vdb, ...), all with one
-    density scale."""
+    density scale, and replaces them all or none (a full disk had left new levels beside an old level 0)."""
     path = check_output(path)
     if export.units not in UNITS:
         raise ValueError(f"export units must be one of {', '.join(UNITS)}, got {export.units!r}")
@@ -103,13 +103,13 @@ def write(result: BakeResult, path: Path, _write: Callable | None = None, export
     sigma_max = max((float(r.sigma.max()) for r in [result] + [o for o, _, _ in outputs] if r.sigma.size),
                     default=0.0)
     scale = export.density_scale(sigma_max)
-    for outer, level_file, level in outputs:
-        _write_one(outer, level_file, _write, export, scale, level)
-    return _write_one(result, path, _write, export, scale, result.level)
+    files = [_output(outer, level_file, _write, export, scale, level) for outer, level_file, level in outputs]
+    return atomic.replace_all([_output(result, path, _write, export, scale, result.level), *files])[0]
 
 
-def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float,
-               level: levels.Level | None = None) -> Path:
+def _output(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float,
+            level: levels.Level | None = None) -> atomic.Output:
+    """The (path, write, check) of one level's file for atomic.replace_all."""
     vdb = bundled.openvdb()
     grids = [_grid(vdb, "density", result.origins, result.sigma * np.float32(scale), result.sky, export.units),
              _grid(vdb, "mu", result.origins, result.mu, result.sky, export.units)]
@@ -136,7 +136,7 @@ def _write_one(result: BakeResult, path: Path, _write: Callable | None, export: 
         if counts != expected:
             raise atomic.OutputError(f"cannot write {path}: the written file holds {counts}, not {expected}; "
                                      f"is the disk full?")
-    return atomic.replace(path, write_to, check)
+    return path, write_to, check
 
 
 def read_all(path: Path | str) -> tuple[list, dict]:
