@@ -278,6 +278,32 @@ def test_bad_vdb_files_are_refused_with_one_line_naming_the_file(tmp_path):
         assert str(path) in str(info.value) and "\n" not in str(info.value)
 
 
+def test_a_vdb_too_large_once_read_is_refused_from_its_headers_and_only_density_and_mu_are_read(tmp_path,
+                                                                                                monkeypatch):
+    """OpenVDB holds a grid's tree whole once read: a 1.4 GB file of active tiles took 17 GB and 69 s to read before
+    the budget on its blocks refused it.  The file's statistics (file_mem_bytes) now refuse it before any grid is
+    read, and grids other than density and mu (a simulation's temperature) are never read."""
+    from addon.core import bundled
+    from addon.core.render import volumes
+    ov = bundled.openvdb()
+    density, temperature = ov.FloatGrid(), ov.FloatGrid()
+    density.name, temperature.name = "density", "temperature"
+    density.fill((0, 0, 0), (200, 200, 60), 0.1, True)
+    temperature.fill((0, 0, 0), (400, 400, 100), 300.0, True)
+    path = tmp_path / "tiles.vdb"
+    ov.write(str(path), grids=[density, temperature])
+    headers, _ = vdb.read_headers(path)
+    size = headers["density"]["file_mem_bytes"]
+    assert size > 0 and set(headers) == {"density", "temperature"}
+    read, real = [], volumes.read_grid
+    monkeypatch.setattr(volumes, "read_grid", lambda p, name: read.append(name) or real(p, name))
+    with pytest.raises(ValueError, match="its grids density need about .* GiB once read") as info:
+        volumes.from_vdb(path, budget_gb=0.5 * size / 2 ** 30)
+    assert read == [] and str(path) in str(info.value)
+    assert volumes.from_vdb(path).active_voxels() == 201 * 201 * 61
+    assert read == ["density"]
+
+
 def _png_header_only(path, width, height):
     """A PNG of a few dozen bytes whose header claims ``width`` x ``height`` pixels, with none."""
     import struct

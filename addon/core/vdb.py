@@ -149,6 +149,26 @@ def read_all(path: Path | str) -> tuple[list, dict]:
         raise ValueError(str(exc)[:300]) from exc
 
 
+def read_headers(path: Path | str) -> tuple[dict[str, dict], dict]:
+    """Each grid's metadata by name, its statistics among them (``file_mem_bytes``: its size once read), and the
+    file's metadata, from the file's headers alone, once its layout holds (check_layout)."""
+    check_layout(path)
+    ov = bundled.openvdb()
+    try:
+        return ({g.name: dict(g.metadata) for g in ov.readAllGridMetadata(str(path))},
+                dict(ov.readMetadata(str(path))))
+    except Exception as exc:
+        raise ValueError(str(exc)[:300]) from exc
+
+
+def read_grid(path: Path | str, name: str) -> object:
+    """The grid ``name`` of the file, its other grids left unread."""
+    try:
+        return bundled.openvdb().read(str(path), name)
+    except Exception as exc:
+        raise ValueError(str(exc)[:300]) from exc
+
+
 def check_layout(path: Path | str) -> None:
     """Raise ValueError unless every length and offset in the file's header and grid descriptors lies inside the
     file.  OpenVDB's reader trusts them: a file cut short by a full disk held a name of 1.4 GB, which the reader

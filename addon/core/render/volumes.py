@@ -19,7 +19,7 @@ from numba import njit
 from .. import levels, memory
 from ..grid import BRICK
 from ..sky import UNITS
-from ..vdb import GENERATOR, read_all
+from ..vdb import GENERATOR, read_grid, read_headers
 from .records import TILE, VOLUME_LAYOUT, Clouds
 
 if TYPE_CHECKING:
@@ -37,13 +37,18 @@ READ_CHUNK = 16 * BRICK
 def check_memory(blocks: int, budget_gb: float, what: str) -> None:
     """Refuse a volume whose blocks would not fit ``budget_gb`` once packed."""
     needed = float(blocks) * BRICK ** 3 * BYTES_PER_BLOCK_VOXEL
+    _refuse_above(needed, budget_gb, f"{what}: its {blocks} blocks of cloud need about {needed / 2 ** 30:.3g} GiB "
+                                     f"to render")
+
+
+def _refuse_above(needed: float, budget_gb: float, need: str) -> None:
+    """Raise ValueError, ``need`` first, where ``needed`` bytes exceed the budget or the machine's memory."""
     machine = memory.physical_bytes()
     if needed <= min(machine, budget_gb * 2 ** 30):
         return
     over = (f"more than this machine's memory ({machine / 2 ** 30:.1f} GiB)" if needed > machine else
             f"above the memory budget of {budget_gb:g} GiB; raise the budget (bake.memory_budget_gb) or")
-    raise ValueError(f"{what}: its {blocks} blocks of cloud need about {needed / 2 ** 30:.3g} GiB to render, "
-                     f"{over} use coarser voxels")
+    raise ValueError(f"{need}, {over} use coarser voxels")
 
 
 @dataclass
@@ -232,21 +237,29 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
              budget_gb: float = 8.0) -> CloudVolume:
     """Read ``density`` (and ``mu`` if present) from a VDB file; ``world_from_file`` (4x4) places it in metres.
 
-    The file is read a chunk at a time and kept as the blocks that hold cloud, so memory follows its active
-    voxels.  Errors name the file: one that is not a readable VDB, a density or mu grid that is not a scalar float
+    Only those two grids are read, after the file's statistics say they fit ``budget_gb``; they are copied a
+    chunk at a time and kept as the blocks that hold cloud, so memory follows their active voxels.  Errors name
+    the file: one that is not a readable VDB, a density or mu grid that is not a scalar float
     grid, NaN or Inf values, or more cloud than ``budget_gb`` GiB can render."""
     if not Path(path).is_file():
         raise ValueError(f"{path}: no such VDB file")
+    unreadable = f"{path}: not a readable VDB file (truncated or corrupted?)"
     try:
-        grids, meta = read_all(path)
+        headers, meta = read_headers(path)
     except ValueError as exc:
-        raise ValueError(f"{path}: not a readable VDB file (truncated or corrupted?): {exc}") from exc
-    by_name = {g.name: g for g in grids}
-    if "density" not in by_name:
-        raise ValueError(f"{path}: no 'density' grid (grids: {', '.join(by_name) or 'none'})")
-    density = by_name["density"]
+        raise ValueError(f"{unreadable}: {exc}") from exc
+    if "density" not in headers:
+        raise ValueError(f"{path}: no 'density' grid (grids: {', '.join(headers) or 'none'})")
+    names = [name for name in ("density", "mu") if name in headers]
+    # OpenVDB holds a grid's tree whole once read: a 1.4 GB file of active tiles took 17 GB and 69 s to read.
+    tree_bytes = float(sum(int(headers[name].get("file_mem_bytes", 0)) for name in names))
+    _refuse_above(tree_bytes, budget_gb, f"{path}: its grids {', '.join(names)} need about "
+                                         f"{tree_bytes / 2 ** 30:.3g} GiB once read")
+    try:
+        density, mu_grid = (read_grid(path, name) if name in headers else None for name in ("density", "mu"))
+    except ValueError as exc:
+        raise ValueError(f"{unreadable}: {exc}") from exc
     _scalar_float_grid(density, path, "density")
-    mu_grid = by_name.get("mu")
     if mu_grid is not None:
         _scalar_float_grid(mu_grid, path, "mu")
     ours = meta.get("generator") == GENERATOR
