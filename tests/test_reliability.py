@@ -280,7 +280,7 @@ def test_bad_vdb_files_are_refused_with_one_line_naming_the_file(tmp_path):
 
 def test_a_vdb_too_large_once_read_is_refused_from_its_headers_and_only_density_and_mu_are_read(tmp_path,
                                                                                                 monkeypatch):
-    """OpenVDB holds a grid's tree whole once read: a 1.4 GB file of active tiles took 17 GB and 69 s to read before
+    """OpenVDB holds a grid's tree whole once read: a 1.4 GB file of active tiles took 17-19 GB and 31-71 s before
     the budget on its blocks refused it.  The file's statistics (file_mem_bytes) now refuse it before any grid is
     read, and grids other than density and mu (a simulation's temperature) are never read."""
     from addon.core import bundled

@@ -251,7 +251,7 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     if "density" not in headers:
         raise ValueError(f"{path}: no 'density' grid (grids: {', '.join(headers) or 'none'})")
     names = [name for name in ("density", "mu") if name in headers]
-    # OpenVDB holds a grid's tree whole once read: a 1.4 GB file of active tiles took 17 GB and 69 s to read.
+    # OpenVDB holds a grid's tree whole once read: a 1.4 GB file of active tiles took 17-19 GB and 31-71 s.
     tree_bytes = float(sum(int(headers[name].get("file_mem_bytes", 0)) for name in names))
     _refuse_above(tree_bytes, budget_gb, f"{path}: its grids {', '.join(names)} need about "
                                          f"{tree_bytes / 2 ** 30:.3g} GiB once read")
