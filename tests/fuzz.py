@@ -146,7 +146,8 @@ def coverage_files(draw: st.DrawFn, broken: bool) -> tuple[str, bytes]:
 @st.composite
 def vdb_files(draw: st.DrawFn, broken: bool) -> bytes:
     """A VDB with a float density grid of a few positive voxels; when ``broken``, random grids (float, double,
-    bool, int, vector; named density, mu or other; odd voxel sizes and values), sometimes truncated."""
+    bool, int, vector; named density, mu or other; odd voxel sizes and values), sometimes truncated or with bytes
+    changed."""
     sys.path.insert(0, str(REPO))
     from addon.core import bundled
     ov = bundled.openvdb()
@@ -177,8 +178,14 @@ def vdb_files(draw: st.DrawFn, broken: bool) -> bytes:
         path = Path(folder) / "v.vdb"
         ov.write(str(path), grids=grids)
         data = path.read_bytes()
-    if broken and draw(st.booleans()) and draw(st.booleans()):
-        data = data[:draw(st.integers(0, len(data)))]
+    if broken and draw(st.booleans()):
+        if draw(st.booleans()):
+            data = data[:draw(st.integers(0, len(data)))]
+        else:               # a few bytes changed anywhere, the header's lengths and offsets among them
+            changed = bytearray(data)
+            for _ in range(draw(st.integers(1, 4))):
+                changed[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
+            data = bytes(changed)
     return data
 
 
