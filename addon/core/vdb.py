@@ -6,7 +6,8 @@ add-on's own reader undoes it (``render.volumes.from_vdb``)."""
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
@@ -139,14 +140,21 @@ def _output(result: BakeResult, path: Path, _write: Callable | None, export: Exp
     return path, write_to, check
 
 
+@contextmanager
+def _short_errors() -> Iterator[None]:
+    """OpenVDB's exceptions as a ValueError with a short reason (its messages can quote what it read)."""
+    try:
+        yield
+    except Exception as exc:
+        raise ValueError(str(exc)[:300]) from exc
+
+
 def read_all(path: Path | str) -> tuple[list, dict]:
     """OpenVDB's readAll of ``path`` (its grids and metadata), once its layout holds (check_layout).  Raises
     ValueError, with a short reason, for a file that does not read."""
     check_layout(path)
-    try:
+    with _short_errors():
         return bundled.openvdb().readAll(str(path))
-    except Exception as exc:
-        raise ValueError(str(exc)[:300]) from exc
 
 
 def read_headers(path: Path | str) -> tuple[dict[str, dict], dict]:
@@ -154,19 +162,15 @@ def read_headers(path: Path | str) -> tuple[dict[str, dict], dict]:
     file's metadata, from the file's headers alone, once its layout holds (check_layout)."""
     check_layout(path)
     ov = bundled.openvdb()
-    try:
+    with _short_errors():
         return ({g.name: dict(g.metadata) for g in ov.readAllGridMetadata(str(path))},
                 dict(ov.readMetadata(str(path))))
-    except Exception as exc:
-        raise ValueError(str(exc)[:300]) from exc
 
 
 def read_grid(path: Path | str, name: str) -> object:
     """The grid ``name`` of the file, its other grids left unread."""
-    try:
+    with _short_errors():
         return bundled.openvdb().read(str(path), name)
-    except Exception as exc:
-        raise ValueError(str(exc)[:300]) from exc
 
 
 def check_layout(path: Path | str) -> None:

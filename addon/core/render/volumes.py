@@ -256,7 +256,8 @@ def from_vdb(path: Path | str, world_from_file: np.ndarray | None = None, densit
     _refuse_above(tree_bytes, budget_gb, f"{path}: its grids {', '.join(names)} need about "
                                          f"{tree_bytes / 2 ** 30:.3g} GiB once read")
     try:
-        density, mu_grid = (read_grid(path, name) if name in headers else None for name in ("density", "mu"))
+        density = read_grid(path, "density")
+        mu_grid = read_grid(path, "mu") if "mu" in headers else None
     except ValueError as exc:
         raise ValueError(f"{unreadable}: {exc}") from exc
     _scalar_float_grid(density, path, "density")
