@@ -254,6 +254,37 @@ def test_the_first_compile_is_announced_and_can_be_done_ahead(monkeypatch, tmp_p
     assert cli.main(["bake", str(sky), "-o", str(tmp_path / "a.vdb"), "-q"]) == 0
     assert f"note: {warm_up.NOTICE}" in capsys.readouterr().err
 
+_CACHE_PROBE = """import sys
+sys.path.insert(0, sys.argv[1])
+from addon.core import KERNEL_CACHE, levels
+from addon.core.render import phase
+levels._ramp(0.5, 0.0, 1.0)
+phase.henyey_greenstein(0.3, 0.85)
+stats = [levels._ramp.stats, phase.henyey_greenstein.stats]
+print(KERNEL_CACHE.name, sum(sum(s.cache_hits.values()) for s in stats),
+      sum(sum(s.cache_misses.values()) for s in stats))
+"""
+
+
+def test_a_copy_of_the_sources_elsewhere_loads_the_kernels_another_copy_compiled(tmp_path):
+    """The kernel cache is keyed by the sources, not by where they lie: a fresh clone, or the checkout the tests
+    link into Blender under a new folder each run, loads what a copy elsewhere compiled (numba's own locator
+    hashes the folder's absolute path, and the linked extension compiled every kernel again each run)."""
+    import shutil
+    env = {"PATH": "/usr/bin:/bin", "MULTIGENRE_CACHE_DIR": str(tmp_path / "cache"), "HOME": str(tmp_path)}
+    seen = []
+    for copy in ("one", "two/deeper"):
+        shutil.copytree(REPO / "addon", tmp_path / copy / "addon", ignore=shutil.ignore_patterns("__pycache__"))
+        out = subprocess.run([sys.executable, "-c", _CACHE_PROBE, str(tmp_path / copy)], env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        seen.append(out.stdout.split())
+    (folder_one, hits_one, misses_one), (folder_two, hits_two, misses_two) = seen
+    assert folder_one == folder_two                                     # the same sources, the same version
+    assert (int(hits_one), int(misses_one)) == (0, 2)                   # compiled in the first copy
+    assert (int(hits_two), int(misses_two)) == (2, 0)                   # loaded in the second
+    assert sorted(p.name for p in (tmp_path / "cache" / folder_one).iterdir()) == ["core", "core_render"]
+
 
 def test_the_engine_respects_blenders_render_threads(blender, empty_scene):
     import numba

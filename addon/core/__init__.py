@@ -4,8 +4,9 @@ Compiled kernels are cached on disk.  The cache folder is keyed by this
 package's import name, because numba's cached code refers to the module by
 name and the same files are imported as ``addon.core`` (command line, tests)
 and as ``bl_ext.<repo>.multigenre_clouds.addon.core`` (inside Blender), and by
-a digest of the core's sources: numba's index pickles the kernels' record
-types, and an index written by another version of a record cannot be read.
+a digest of the core's sources and data files: numba's index pickles the kernels' record
+types, and an index written by another version of a record cannot be read.  Copies of the same files in other
+places share it.
 Set MULTIGENRE_CACHE_DIR to move it.  Only this package's kernels go there (a cache locator of its own):
 ``numba.config.CACHE_DIR``, which other add-ons in Blender's Python share, is left alone.
 """
@@ -30,9 +31,13 @@ def cache_root() -> Path:
 
 
 def sources_digest() -> str:
+    """A digest of the core's sources and of the data files read with them (genre parameters, presets): the same
+    for every copy of these files, wherever it lies."""
+    package = Path(__file__).parent
+    files = sorted(package.rglob("*.py")) + sorted(p for p in (package.parent / "data").glob("*") if p.is_file())
     h = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.rglob("*.py")):
-        h.update(path.read_bytes())
+    for path in files:
+        h.update(path.relative_to(package.parent).as_posix().encode() + b"\0" + path.read_bytes())
     return h.hexdigest()[:12]
 
 
@@ -64,6 +69,18 @@ class _KernelCacheLocator(caching.UserProvidedCacheLocator):
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
         self._cache_path = os.path.join(str(KERNEL_CACHE), self.get_suitable_cache_subpath(py_file))
+
+    @classmethod
+    def get_suitable_cache_subpath(cls, py_file: str) -> str:
+        """The source's folder relative to this package (``core``, ``core_render``): numba's own names it by a hash
+        of its absolute path, so a copy of the same sources elsewhere (a fresh clone, the checkout the tests link
+        into Blender under a new folder each run) compiled every kernel again (90 s on 2 cores).  The folder
+        above is this version's, and numba checks each source's own hash."""
+        here = os.path.dirname(os.path.abspath(__file__))
+        relative = os.path.relpath(os.path.dirname(os.path.abspath(py_file)), here)
+        if relative.startswith(os.pardir):
+            return super().get_suitable_cache_subpath(py_file)
+        return "_".join(["core", *Path(relative).parts])
 
     @classmethod
     def from_function(cls, py_func: Callable, py_file: str) -> _KernelCacheLocator | None:
