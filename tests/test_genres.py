@@ -208,11 +208,11 @@ def _bump(n=64, height=1.0):
 
 def test_terrain_raises_a_low_genre_by_its_follow_factor():
     delta = 300.0
-    base = small("stratus", coverage=1.0, extent=20000.0, voxel=20.0, base_jitter_m=0.0, top_jitter=0.0,
+    base = small("stratus", coverage=1.0, extent=8000.0, voxel=20.0, base_jitter_m=0.0, top_jitter=0.0,
                  bottom_fade=0.001, fill=1.0, erosion_strength=0.0)
     raised = copy.deepcopy(base)
     raised.terrain.source, raised.terrain.array = "array", _bump(height=delta)
-    raised.terrain.filter_radius_m = 1000.0
+    raised.terrain.filter_radius_m = 400.0
     follow = base.genres[0].params["terrain_follow"]
 
     def base_at_centre(s):

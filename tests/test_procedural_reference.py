@@ -83,8 +83,9 @@ def test_command_line_renders_from_the_model(tmp_path):
     (tmp_path / "sky.toml").write_text('[domain]\nx = [-800.0, 800.0]\ny = [-800.0, 800.0]\nz = [0.0, 2000.0]\n'
                                        'voxel_size = 50.0\n[genres.stratus]\ncoverage = 1.0\n'
                                        '[camera]\nposition = [0.0, -2500.0, 200.0]\ntarget = [0.0, 0.0, 600.0]\n')
+    # paper: the reference preset's 32 M photons made most of the test's 15 s, and the model is what is tested here
     proc = subprocess.run([sys.executable, "-m", "addon", "render", tmp_path / "sky.toml", "--procedural",
-                           "--quality", "reference", "--width", "12", "--height", "8", "-q", "-o",
-                           tmp_path / "model.exr"], cwd=REPO, capture_output=True, text=True, timeout=600)
+                           "--scattering", "paper", "--quality", "reference", "--width", "12", "--height", "8", "-q",
+                           "-o", tmp_path / "model.exr"], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "model.exr").stat().st_size > 0
