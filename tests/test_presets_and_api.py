@@ -254,6 +254,7 @@ def test_the_first_compile_is_announced_and_can_be_done_ahead(monkeypatch, tmp_p
     assert cli.main(["bake", str(sky), "-o", str(tmp_path / "a.vdb"), "-q"]) == 0
     assert f"note: {warm_up.NOTICE}" in capsys.readouterr().err
 
+
 _CACHE_PROBE = """import sys
 sys.path.insert(0, sys.argv[1])
 from addon.core import KERNEL_CACHE, levels

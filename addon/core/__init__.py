@@ -5,8 +5,8 @@ package's import name, because numba's cached code refers to the module by
 name and the same files are imported as ``addon.core`` (command line, tests)
 and as ``bl_ext.<repo>.multigenre_clouds.addon.core`` (inside Blender), and by
 a digest of the core's sources and data files: numba's index pickles the kernels' record
-types, and an index written by another version of a record cannot be read.  Copies of the same files in other
-places share it.
+types, and an index written by another version of a record cannot be read.
+Copies of the same files in other places share it.
 Set MULTIGENRE_CACHE_DIR to move it.  Only this package's kernels go there (a cache locator of its own):
 ``numba.config.CACHE_DIR``, which other add-ons in Blender's Python share, is left alone.
 """
@@ -74,7 +74,7 @@ class _KernelCacheLocator(caching.UserProvidedCacheLocator):
     def get_suitable_cache_subpath(cls, py_file: str) -> str:
         """The source's folder relative to this package (``core``, ``core_render``): numba's own names it by a hash
         of its absolute path, so a copy of the same sources elsewhere (a fresh clone, the checkout the tests link
-        into Blender under a new folder each run) compiled every kernel again (90 s on 2 cores).  The folder
+        into Blender under a new folder each run) compiled every kernel again (84 s on one core here).  The folder
         above is this version's, and numba checks each source's own hash."""
         here = os.path.dirname(os.path.abspath(__file__))
         relative = os.path.relpath(os.path.dirname(os.path.abspath(py_file)), here)
