@@ -53,7 +53,7 @@ def case(width_km: int, size: tuple[int, int], picture: str | None) -> dict:
         t0, c0 = time.perf_counter(), time.process_time()
         out = R.render(scene, settings, *size)
         row[f"render_{view}_s"] = time.perf_counter() - t0
-        row[f"cpu_{view}_s"] = time.process_time() - c0        # both cores' seconds: less moved by other loads
+        row[f"cpu_{view}_s"] = time.process_time() - c0        # both cores' seconds (as noisy here as the wall time)
         row[f"precompute_{view}_s"] = out.stats["precompute_seconds"]      # the light solves, the shadow volume
         if view == "ground" and picture:
             image.write(out, picture, exposure_ev=sky.render.exposure_ev)
