@@ -207,7 +207,9 @@ def _bump(n=64, height=1.0):
 
 
 def test_terrain_raises_a_low_genre_by_its_follow_factor():
-    delta = 300.0
+    # A bump of 800 m: its filtered 704 m at the centre raise the base by 0.9 of it, 633 m, and a follow factor of
+    # 1.0 or 0.8 would miss that by 70 m, more than the two voxels allowed (300 m could not tell 0.9 from 1.0).
+    delta = 800.0
     base = small("stratus", coverage=1.0, extent=8000.0, voxel=20.0, base_jitter_m=0.0, top_jitter=0.0,
                  bottom_fade=0.001, fill=1.0, erosion_strength=0.0)
     raised = copy.deepcopy(base)
