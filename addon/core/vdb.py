@@ -110,18 +110,20 @@ def write(result: BakeResult, path: Path, _write: Callable | None = None, export
 
 def _output(result: BakeResult, path: Path, _write: Callable | None, export: Export, scale: float,
             level: levels.Level | None = None) -> atomic.Output:
-    """The (path, write, check) of one level's file for atomic.replace_all."""
+    """The (path, write, check) of one level's file for atomic.replace_all.  Its grids are built when it is
+    written and dropped after, so that a bake's levels are not all held as OpenVDB grids at once."""
     vdb = bundled.openvdb()
-    grids = [_grid(vdb, "density", result.origins, result.sigma * np.float32(scale), result.sky, export.units),
-             _grid(vdb, "mu", result.origins, result.mu, result.sky, export.units)]
-    if export.velocity:
-        if result.velocity is None:
-            raise ValueError("a velocity grid needs the bake's winds: bake with velocity=True")
-        grids.append(_grid(vdb, "velocity", result.origins, result.velocity * np.float32(UNITS[export.units]),
-                           result.sky, export.units, vector=True))
-    expected = {g.name: g.activeVoxelCount() for g in grids}
+    if export.velocity and result.velocity is None:
+        raise ValueError("a velocity grid needs the bake's winds: bake with velocity=True")
+    expected: dict[str, int] = {}
 
     def write_to(tmp: Path) -> None:
+        grids = [_grid(vdb, "density", result.origins, result.sigma * np.float32(scale), result.sky, export.units),
+                 _grid(vdb, "mu", result.origins, result.mu, result.sky, export.units)]
+        if export.velocity:
+            grids.append(_grid(vdb, "velocity", result.origins, result.velocity * np.float32(UNITS[export.units]),
+                               result.sky, export.units, vector=True))
+        expected.update({g.name: g.activeVoxelCount() for g in grids})
         meta = metadata(result, export, scale)
         if level is not None:
             meta.update(levels.metadata(level))
