@@ -88,7 +88,14 @@ def build(out_dir=ROOT / "dist"):
 
 def link_checkout_as_extension(bpy, user_resources):
     """Inside a bpy session: link this checkout into a local extensions repository ("dev") and enable it as
-    ``bl_ext.dev.multigenre_clouds`` (used by the headless examples and the tests)."""
+    ``bl_ext.dev.multigenre_clouds`` (used by the headless examples and the tests).  Its kernels go to the kernel
+    cache of the command line rather than to ``user_resources``, which these sessions throw away, so that the
+    next session loads them instead of compiling them again."""
+    try:
+        from addon.core import cache_root
+        os.environ.setdefault("MULTIGENRE_CACHE_DIR", str(cache_root()))
+    except ImportError:         # a Blender binary before the extension has installed its wheels: its own folder
+        pass
     repo_dir = Path(user_resources) / "dev_extensions"
     repo_dir.mkdir(parents=True, exist_ok=True)
     link = repo_dir / "multigenre_clouds"

@@ -24,15 +24,8 @@ from mathutils import Vector  # noqa: E402
 
 
 def enable_extension():
-    """Link this checkout into a local extensions repository and enable it.  Its kernels go to the cache that the
-    command line and the tests use rather than to the throw-away user folder, so that the next run (and the tests'
-    Blender session) loads them instead of compiling them again."""
+    """Link this checkout into a local extensions repository and enable it (its kernels in the shared cache)."""
     sys.path.insert(0, str(REPO))
-    try:
-        from addon.core import cache_root
-        os.environ.setdefault("MULTIGENRE_CACHE_DIR", str(cache_root()))
-    except ImportError:         # a Blender binary before the extension has installed its wheels: its own folder
-        pass
     import dev
     dev.link_checkout_as_extension(bpy, os.environ["BLENDER_USER_RESOURCES"])
 

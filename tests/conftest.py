@@ -17,12 +17,6 @@ TEMP_BEFORE = set(os.listdir(tempfile.gettempdir()))
 if "BLENDER_USER_RESOURCES" not in os.environ:
     os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="multigenre-tests-")
     atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
-# One kernel cache for the command line, the core and the extension the tests link: left unset, the linked
-# extension would put the process's kernels in its throw-away user folder and compile them again every run.
-from addon.core import cache_root  # noqa: E402
-
-os.environ.setdefault("MULTIGENRE_CACHE_DIR", str(cache_root()))
-
 SMALL_SKY = {
     "seed": 11,
     "domain": {"x": [-1200.0, 1200.0], "y": [-1000.0, 1000.0], "z": [0.0, 2600.0], "voxel_size": 40.0},
