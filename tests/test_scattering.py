@@ -138,26 +138,30 @@ def test_the_droplets_diffraction_peak_does_not_make_the_light_solve_noisy(monke
     the few photons heading within a degree of the camera made cells 4-27 times their layer's mean (a spread of
     44-295 %); blurred over VIEW_BLUR_DEG their spread is 17-29 % and no light is lost.  The sun's photons enter
     uniformly here (CAMERA_SHARE 0): by the camera's importance, most of them fall under this camera, which lowers
-    both spreads (41-51 % unblurred) and hides what the blur does."""
+    both spreads (41-51 % unblurred) and hides what the blur does.  The unblurred spread and sum are those rare
+    photons', so they are judged over three seeds: one seed's layer spread 52-199 %, and its blurred sum 0.83-1.03
+    times the unblurred one (measured 2026-12-25)."""
     monkeypatch.setattr(LS, "CAMERA_SHARE", 0.0)
     droplets = ph.Phase()
     packed = V.pack([small_slab(16.0)])
     phase = records.Phase(droplets.kind, droplets.params, droplets.cos_table, droplets.values)
-    layers = {}
+    layers = {0.0: [], LS.VIEW_BLUR_DEG: []}
     # Unblurred: the phase function itself, on a table fine enough for its peak (0.1 deg at 0 deg).
-    for blur, table in ((0.0, 1_000_001), (LS.VIEW_BLUR_DEG, LS.VIEW_TABLE)):
-        monkeypatch.setattr(LS, "VIEW_BLUR_DEG", blur)
-        monkeypatch.setattr(LS, "VIEW_TABLE", table)
-        field = LS.solve(packed.clouds, None, packed.min_voxel, np.array([0.0, 0.0, 3300.0]),
-                         np.array((0.0, 0.5, 0.866)), np.ones(3), np.zeros(3), np.zeros(3), phase,
-                         ph.mean_cosine(droplets), PRESET)
-        z = field.origin[2] + (np.arange(field.values.shape[2]) + 0.5) * field.cell
-        n = field.values.shape[0]
-        layers[blur] = field.values[n // 4:3 * n // 4, n // 4:3 * n // 4, (z > 2050.0) & (z < 2950.0), 0]
-    blurred, exact = layers[LS.VIEW_BLUR_DEG], layers[0.0]
-    spread = blurred.std(axis=(0, 1)) / blurred.mean(axis=(0, 1))
+    for seed in (1, 2, 3):
+        for blur, table in ((0.0, 1_000_001), (LS.VIEW_BLUR_DEG, LS.VIEW_TABLE)):
+            monkeypatch.setattr(LS, "VIEW_BLUR_DEG", blur)
+            monkeypatch.setattr(LS, "VIEW_TABLE", table)
+            field = LS.solve(packed.clouds, None, packed.min_voxel, np.array([0.0, 0.0, 3300.0]),
+                             np.array((0.0, 0.5, 0.866)), np.ones(3), np.zeros(3), np.zeros(3), phase,
+                             ph.mean_cosine(droplets), PRESET, seed=seed)
+            z = field.origin[2] + (np.arange(field.values.shape[2]) + 0.5) * field.cell
+            n = field.values.shape[0]
+            layers[blur].append(field.values[n // 4:3 * n // 4, n // 4:3 * n // 4, (z > 2050.0) & (z < 2950.0), 0])
+    blurred, exact = np.array(layers[LS.VIEW_BLUR_DEG]), np.array(layers[0.0])     # (seed, x, y, layer)
+    spread = blurred.std(axis=(1, 2)) / blurred.mean(axis=(1, 2))
     assert (spread < 0.35).all(), spread
-    assert (exact.std(axis=(0, 1)) / exact.mean(axis=(0, 1)) > 2.0 * spread).all()
+    exact_spread = exact.std(axis=(1, 2)) / exact.mean(axis=(1, 2))
+    assert (np.median(exact_spread, axis=0) > 2.0 * np.median(spread, axis=0)).all(), (exact_spread, spread)
     assert blurred.sum() == pytest.approx(exact.sum(), rel=0.15)
 
 

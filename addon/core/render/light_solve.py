@@ -497,11 +497,18 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cd
     state, r1 = _uniform(state)
     state, r2 = _uniform(state)
     for lane in prange(LANES):
+        texels = np.empty(BATCH, np.int64)
         for b in range(lane, batches, LANES):
             state = np.uint64(seed * 1_000_003 + b)
-            for n in range(b * BATCH, (b + 1) * BATCH):
-                # Photon n's entry: the texel by the first coordinate of R3, the point in it by the other two.
-                t = np.searchsorted(cdf, (r0 + n * R3[0]) % 1.0, side="right")   # first cdf above it
+            # Photon n's entry: the texel by the first coordinate of R3 (the first cdf above it), the point in it by
+            # the other two.  A batch's photons are traced in the order of their texels: consecutive R3 points lie
+            # far apart, and each photon then walked cells its predecessor had left cold in the caches (sorted,
+            # a photon took 0.75-0.87 of the time: docs/measurements.md).
+            for m in range(BATCH):
+                texels[m] = np.searchsorted(cdf, (r0 + (b * BATCH + m) * R3[0]) % 1.0, side="right")
+            order = np.argsort(texels, kind="mergesort")
+            for m in order:
+                n, t = b * BATCH + m, texels[m]
                 face, p, q, n1, n2 = _texel(grid, t)
                 x, y, z = _entry(grid, dx, dy, dz, face, (p + (r1 + n * R3[1]) % 1.0) / n1,
                                  (q + (r2 + n * R3[2]) % 1.0) / n2)
