@@ -503,7 +503,7 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cd
             # Photon n's entry: the texel by the first coordinate of R3 (the first cdf above it), the point in it by
             # the other two.  A batch's photons are traced in the order of their texels: consecutive R3 points lie
             # far apart, and each photon then walked cells its predecessor had left cold in the caches (sorted,
-            # a photon took 0.75-0.87 of the time: docs/measurements.md).
+            # a photon takes 0.75-0.9 of the time: docs/measurements.md).
             for m in range(BATCH):
                 texels[m] = np.searchsorted(cdf, (r0 + (b * BATCH + m) * R3[0]) % 1.0, side="right")
             order = np.argsort(texels, kind="mergesort")
@@ -518,6 +518,31 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cd
                                flux[lane])
 
 
+@njit(inline="always", cache=True)
+def _sky_photon(grid: LightGrid, state: np.uint64, total: float, top: float,
+                sides_x: float) -> tuple[np.uint64, float, float, float, float, float, float]:
+    """A sky photon's entry point and direction: its face by the faces' shares of the power (``top``, ``sides_x``
+    of ``total``), its direction cosine-distributed about the face's inward normal."""
+    state, u = _uniform(state)
+    state, side = _uniform(state)
+    sign = 1.0 if side < 0.5 else -1.0
+    state, a = _uniform(state)
+    state, c = _uniform(state)
+    if u * total < top:
+        face, nxv, nyv, nzv = 2, 0.0, 0.0, -1.0
+    elif u * total < top + sides_x:
+        face, nxv, nyv, nzv = 0, sign, 0.0, 0.0
+    else:
+        face, nxv, nyv, nzv = 1, 0.0, sign, 0.0
+    dx, dy, dz = _turn(nxv, nyv, nzv, math.sqrt(a), 2.0 * math.pi * c)
+    if dz > 0.0:        # a side's upward half: its mirror image, downward, has the same density
+        dz = -dz
+    state, u = _uniform(state)
+    state, v = _uniform(state)
+    x, y, z = _entry(grid, dx, dy, dz, face, u, v)
+    return state, x, y, z, dx, dy, dz
+
+
 @njit(parallel=True, cache=True)
 def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, tally: np.ndarray, air: np.ndarray,
               ground: np.ndarray, flux: np.ndarray) -> None:
@@ -529,27 +554,19 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
     total = top + sides_x + sides_y
     scale = math.pi * total / (batches * BATCH)
     w = (radiance[0] * scale, radiance[1] * scale, radiance[2] * scale)
+    _, ny, nz = grid.sigma.shape
     for lane in prange(LANES):
+        starts, cells = np.empty((BATCH, 6)), np.empty(BATCH, np.int64)
         for b in range(lane, batches, LANES):
             state = np.uint64(seed * 1_000_003 + b + 7_777_777)
-            for _ in range(BATCH):
-                state, u = _uniform(state)
-                state, side = _uniform(state)
-                sign = 1.0 if side < 0.5 else -1.0
-                state, a = _uniform(state)
-                state, c = _uniform(state)
-                if u * total < top:
-                    face, nxv, nyv, nzv = 2, 0.0, 0.0, -1.0
-                elif u * total < top + sides_x:
-                    face, nxv, nyv, nzv = 0, sign, 0.0, 0.0
-                else:
-                    face, nxv, nyv, nzv = 1, 0.0, sign, 0.0
-                dx, dy, dz = _turn(nxv, nyv, nzv, math.sqrt(a), 2.0 * math.pi * c)
-                if dz > 0.0:        # a side's upward half: its mirror image, downward, has the same density
-                    dz = -dz
-                state, u = _uniform(state)
-                state, v = _uniform(state)
-                x, y, z = _entry(grid, dx, dy, dz, face, u, v)
+            for m in range(BATCH):
+                state, x, y, z, dx, dy, dz = _sky_photon(grid, state, total, top, sides_x)
+                starts[m] = x, y, z, dx, dy, dz
+                i, j, k = _cell_of(grid, x, y, z)
+                cells[m] = (i * ny + j) * nz + k
+            # In the order of their entry cells, as the sun's photons (trace_sun).
+            for m in np.argsort(cells, kind="mergesort"):
+                x, y, z, dx, dy, dz = starts[m]
                 state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[lane], air[lane], ground[lane],
                                flux[lane])
 
