@@ -41,6 +41,11 @@ if TYPE_CHECKING:
     from .records import Clouds, Phase
 
 BATCH = 4096                    # photons per batch; each batch has its own random stream
+# A lane traces its photons SORTED_BATCHES batches at a time, in the order of the cells they enter, each batch drawing
+# on its own stream: consecutive points of the sun's R3 sequence (and the sky's random entries) lie far apart, and
+# each photon walked cells its predecessor had left cold in the caches.  Sorted by batch, a photon took 0.75-0.93 of
+# the time; sorted 16 batches at a time, 0.81-0.97 of that again (docs/measurements.md).
+SORTED_BATCHES = 16
 # Batches are summed in LANES fixed lanes (lane l traces batches l, l + LANES, ...), run in parallel, then added
 # in lane order, so that an image does not depend on the number of threads or on their scheduling: a farm's
 # workers with one thread each render what a 16-thread workstation renders, bit for bit.
@@ -497,25 +502,27 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cd
     state, r1 = _uniform(state)
     state, r2 = _uniform(state)
     for lane in prange(LANES):
-        texels = np.empty(BATCH, np.int64)
-        for b in range(lane, batches, LANES):
-            state = np.uint64(seed * 1_000_003 + b)
-            # Photon n's entry: the texel by the first coordinate of R3 (the first cdf above it), the point in it by
-            # the other two.  A batch's photons are traced in the order of their texels: consecutive R3 points lie
-            # far apart, and each photon then walked cells its predecessor had left cold in the caches (sorted,
-            # a photon takes 0.75-0.9 of the time: docs/measurements.md).
-            for m in range(BATCH):
-                texels[m] = np.searchsorted(cdf, (r0 + (b * BATCH + m) * R3[0]) % 1.0, side="right")
-            order = np.argsort(texels, kind="mergesort")
-            for m in order:
-                n, t = b * BATCH + m, texels[m]
+        texels = np.empty(SORTED_BATCHES * BATCH, np.int64)
+        states = np.empty(SORTED_BATCHES, np.uint64)
+        for first in range(lane, batches, LANES * SORTED_BATCHES):
+            group = min(SORTED_BATCHES, (batches - first + LANES - 1) // LANES)   # batches first, first + LANES..
+            # Photon n's entry: the texel by the first coordinate of R3 (the first cdf above it), the point in it
+            # by the other two.
+            for g in range(group):
+                b = first + g * LANES
+                states[g] = np.uint64(seed * 1_000_003 + b)
+                for m in range(BATCH):
+                    texels[g * BATCH + m] = np.searchsorted(cdf, (r0 + (b * BATCH + m) * R3[0]) % 1.0, side="right")
+            for m in np.argsort(texels[:group * BATCH], kind="mergesort"):
+                g = m // BATCH
+                n, t = (first + g * LANES) * BATCH + m % BATCH, texels[m]
                 face, p, q, n1, n2 = _texel(grid, t)
                 x, y, z = _entry(grid, dx, dy, dz, face, (p + (r1 + n * R3[1]) % 1.0) / n1,
                                  (q + (r2 + n * R3[2]) % 1.0) / n2)
                 f = scale * factor[t]
                 w = (irradiance[0] * f, irradiance[1] * f, irradiance[2] * f)
-                state = _trace(state, grid, x, y, z, dx, dy, dz, w, False, tally[lane], air[lane], ground[lane],
-                               flux[lane])
+                states[g] = _trace(states[g], grid, x, y, z, dx, dy, dz, w, False, tally[lane], air[lane],
+                                   ground[lane], flux[lane])
 
 
 @njit(inline="always", cache=True)
@@ -556,19 +563,23 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
     w = (radiance[0] * scale, radiance[1] * scale, radiance[2] * scale)
     _, ny, nz = grid.sigma.shape
     for lane in prange(LANES):
-        starts, cells = np.empty((BATCH, 6)), np.empty(BATCH, np.int64)
-        for b in range(lane, batches, LANES):
-            state = np.uint64(seed * 1_000_003 + b + 7_777_777)
-            for m in range(BATCH):
-                state, x, y, z, dx, dy, dz = _sky_photon(grid, state, total, top, sides_x)
-                starts[m] = x, y, z, dx, dy, dz
-                i, j, k = _cell_of(grid, x, y, z)
-                cells[m] = (i * ny + j) * nz + k
-            # In the order of their entry cells, as the sun's photons (trace_sun).
-            for m in np.argsort(cells, kind="mergesort"):
+        starts, cells = np.empty((SORTED_BATCHES * BATCH, 6)), np.empty(SORTED_BATCHES * BATCH, np.int64)
+        states = np.empty(SORTED_BATCHES, np.uint64)
+        for first in range(lane, batches, LANES * SORTED_BATCHES):
+            group = min(SORTED_BATCHES, (batches - first + LANES - 1) // LANES)
+            for g in range(group):
+                state = np.uint64(seed * 1_000_003 + first + g * LANES + 7_777_777)
+                for m in range(g * BATCH, (g + 1) * BATCH):
+                    state, x, y, z, dx, dy, dz = _sky_photon(grid, state, total, top, sides_x)
+                    starts[m] = x, y, z, dx, dy, dz
+                    i, j, k = _cell_of(grid, x, y, z)
+                    cells[m] = (i * ny + j) * nz + k
+                states[g] = state
+            for m in np.argsort(cells[:group * BATCH], kind="mergesort"):
+                g = m // BATCH
                 x, y, z, dx, dy, dz = starts[m]
-                state = _trace(state, grid, x, y, z, dx, dy, dz, w, True, tally[lane], air[lane], ground[lane],
-                               flux[lane])
+                states[g] = _trace(states[g], grid, x, y, z, dx, dy, dz, w, True, tally[lane], air[lane],
+                                   ground[lane], flux[lane])
 
 
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
