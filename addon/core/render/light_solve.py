@@ -487,6 +487,13 @@ def sun_entries(grid: LightGrid, direction: np.ndarray, read: np.ndarray | None 
     return cdf / cdf[-1], factor
 
 
+@njit(inline="always", cache=True)
+def _group(first: int, batches: int) -> int:
+    """How many batches a lane sorts together from batch ``first`` on (first, first + LANES, ...; SORTED_BATCHES at
+    most)."""
+    return min(SORTED_BATCHES, (batches - first + LANES - 1) // LANES)
+
+
 @njit(parallel=True, cache=True)
 def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cdf: np.ndarray, factor: np.ndarray,
               batches: int, seed: int, tally: np.ndarray, air: np.ndarray, ground: np.ndarray,
@@ -505,7 +512,7 @@ def trace_sun(grid: LightGrid, direction: np.ndarray, irradiance: np.ndarray, cd
         texels = np.empty(SORTED_BATCHES * BATCH, np.int64)
         states = np.empty(SORTED_BATCHES, np.uint64)
         for first in range(lane, batches, LANES * SORTED_BATCHES):
-            group = min(SORTED_BATCHES, (batches - first + LANES - 1) // LANES)   # batches first, first + LANES..
+            group = _group(first, batches)
             # Photon n's entry: the texel by the first coordinate of R3 (the first cdf above it), the point in it
             # by the other two.
             for g in range(group):
@@ -566,7 +573,7 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
         starts, cells = np.empty((SORTED_BATCHES * BATCH, 6)), np.empty(SORTED_BATCHES * BATCH, np.int64)
         states = np.empty(SORTED_BATCHES, np.uint64)
         for first in range(lane, batches, LANES * SORTED_BATCHES):
-            group = min(SORTED_BATCHES, (batches - first + LANES - 1) // LANES)
+            group = _group(first, batches)
             for g in range(group):
                 state = np.uint64(seed * 1_000_003 + first + g * LANES + 7_777_777)
                 for m in range(g * BATCH, (g + 1) * BATCH):
