@@ -131,6 +131,11 @@ def test_the_filter_keeps_a_lit_face_and_smooths_the_phase_functions_noise():
     raw = noisy[2:10, 1:-1, 1:-1, 0] / tally[2:10, 1:-1, 1:-1, 3]
     assert ratio.std() < 0.5 * raw.std()
     assert ratio.mean() == pytest.approx(raw.mean(), rel=0.1)
+    # Smoothed twice (the outer levels of detail, levels.ratio_passes): the face still kept, the noise lower.
+    np.testing.assert_allclose(LS.filtered(tally, 2)[2:10], tally[2:10, :, :, :3], rtol=1e-5)
+    twice = LS.filtered(noisy, 2)[2:10, 1:-1, 1:-1, 0] / tally[2:10, 1:-1, 1:-1, 3]
+    assert twice.std() < 0.8 * ratio.std()          # 0.71 times
+    assert twice.mean() == pytest.approx(raw.mean(), rel=0.1)
 
 
 def test_the_droplets_diffraction_peak_does_not_make_the_light_solve_noisy(monkeypatch):

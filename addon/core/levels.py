@@ -47,11 +47,15 @@ MAX_LEVELS = 12
 # 200 m), for four times the level's bake (README, Levels of detail: Shimmer).
 ACROSS = 2
 REACH = 0.5             # a level's light solve spans its rectangle and this fraction of its half-width around it
-# Each level's light solve beyond level 0 traces this fraction of the inner level's photons.  0.5 until the sun's
+# Each level's light solve beyond level 0 traces this fraction of the inner level's photons, and smooths the ratio
+# of its two tallies (light_solve.filtered) RATIO_PASSES times instead of once.  0.5 photons once until the sun's
 # photons aimed at the columns where a level's light is read (light_solve.read_columns), which lowered levels 1-3's
-# noise as 1.2-1.6 times the photons would have (the 400 km sky, docs/measurements.md); at 0.42 their noise is what
-# it was.
-PHOTONS = 0.42
+# noise as 1.2-1.6 times the photons would have; then 0.42, their noise what it was.  A second pass of the filter
+# over the outer levels (whose cells are seen from further away) let them trace 0.25: on the 400 km sky the
+# pixels beyond level 0 spread 6-36 % more from seed to seed, still less than level 0's, the images' means within
+# 0.1 %, and the precomputation took 20.0 s against 25.3 s (docs/measurements.md).
+PHOTONS = 0.25
+RATIO_PASSES = 2
 # A level's light (its light solve's field) hands over to the next level's across a band from BLEND inside its
 # edge to LIGHT_OUT of its half-width outside it (inside its solve's box: LIGHT_OUT < REACH), wider than the
 # clouds' band: the two fields differ by their cells, and across the clouds' band alone that made a 4-8 % step.
@@ -134,9 +138,15 @@ def record(level: Level) -> np.ndarray:
 def photons(number: int) -> float:
     """The fraction of the quality preset's photons that level ``number``'s light solve traces.  Equal photons
     give every level the noise of level 0 (its cells are as many), but a level beyond is seen from further away
-    and covers less of the image: what halving level 1's photons changed, and saved, is measured in the README
-    (Levels of detail)."""
+    and covers less of the image, and its light is smoothed more (ratio_passes): what fewer photons changed, and
+    saved, is measured in docs/measurements.md (Levels of detail: render time)."""
     return PHOTONS ** number
+
+
+def ratio_passes(number: int) -> int:
+    """How many times level ``number``'s light solve smooths the ratio of its tallies (light_solve.filtered):
+    once at level 0, whose lit faces the camera sees from near, RATIO_PASSES beyond."""
+    return 1 if number == 0 else RATIO_PASSES
 
 
 def metadata(level: Level) -> dict[str, int | str]:

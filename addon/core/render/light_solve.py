@@ -592,13 +592,15 @@ def trace_sky(grid: LightGrid, radiance: np.ndarray, batches: int, seed: int, ta
 def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndarray, sun_direction: np.ndarray,
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
           preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
-          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True, place: np.ndarray | None = None) -> Field:
+          box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True, place: np.ndarray | None = None,
+          ratio_passes: int = 1) -> Field:
     """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
     detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
     irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
     Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``; ``air`` off leaves out the air's
     cloud light (a render without air does not read it); ``place``: the level's record as its light is weighed
-    (levels.light_places), whose sun photons then aim at the columns the camera reads its light in."""
+    (levels.light_places), whose sun photons then aim at the columns the camera reads its light in;
+    ``ratio_passes``: how many times the ratio of the tallies is smoothed (filtered)."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
     lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
     lo = np.array(lo, float) - cell
@@ -643,7 +645,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     entered = ((l_sun_cl[0] * sun_area if batches - sky_batches else 0.0)
                + (sky_radiance[0] * sky_area if sky_batches else 0.0))
     power = {"entered": float(entered), "left": float(flux[:, 0].sum()), "absorbed": float(flux[:, 1].sum())}
-    values = filtered(tally.sum(axis=0)) / np.float32(cell ** 3)
+    values = filtered(tally.sum(axis=0), ratio_passes) / np.float32(cell ** 3)
     air_light = smooth(air_tally.sum(axis=0), 3) / np.float32(4.0 * math.pi * (AIR_CELLS * cell) ** 3)
     return Field(values, smooth(ground.sum(axis=0), 2) / np.float32(cell ** 2), air_light, lo, cell, power)
 
@@ -679,14 +681,15 @@ def _view_phase(phase: Phase) -> np.ndarray:
     return _VIEW_PHASES[key]
 
 
-def filtered(tally: np.ndarray) -> np.ndarray:
+def filtered(tally: np.ndarray, passes: int = 1) -> np.ndarray:
     """J per cell from the summed tally (RGB light towards the camera, then fluence): each cell's own fluence
     times the smoothed ratio of the two.  The light's noise is the phase function's forward peak towards the camera;
     the fluence has none of it, and it holds the field's steep rise at a lit face.  Smoothing the light itself
     (two passes) blurred that rise into the cells behind it: clouds came out 11-16 % too dark against Cycles.
-    Cells never tallied (flown through) have no fluence and add nothing to their neighbours."""
+    Cells never tallied (flown through) have no fluence and add nothing to their neighbours.  The ratio's two
+    tallies are smoothed ``passes`` times (more for the outer levels of detail: levels.ratio_passes)."""
     light, fluence = tally[..., LIGHT:FLUENCE], tally[..., FLUENCE:FLUENCE + 1]
-    ratio = smooth(light, 3, passes=1) / np.maximum(smooth(fluence, 3, passes=1), np.float32(1e-30))
+    ratio = smooth(light, 3, passes=passes) / np.maximum(smooth(fluence, 3, passes=passes), np.float32(1e-30))
     return np.ascontiguousarray(fluence * ratio, np.float32)
 
 

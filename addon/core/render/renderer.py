@@ -390,7 +390,8 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
                                             lighting.l_sun_cl, sky_irradiance / math.pi, albedo, phase,
                                             ph.mean_cosine(p, 20001), level_preset, ground_z,
                                             seed=settings.light_seed, box=box, air=settings.atmosphere,
-                                            place=weighed[number] if scene.levels else None))
+                                            place=weighed[number] if scene.levels else None,
+                                            ratio_passes=levels.ratio_passes(number)))
         scene.light_cache[key] = fields
     return lighting._replace(**light_solve.stacked(fields, weighed))
 
