@@ -192,6 +192,20 @@ def test_level_0s_light_keeps_the_cells_of_its_sky_without_levels(monkeypatch):
     assert cells[10.0][0] == pytest.approx(cells[0.0][0], rel=0.03), cells     # at the cap alone: 1.31 times
 
 
+def test_the_outer_levels_trace_fewer_photons_and_smooth_their_light_more(monkeypatch):
+    """Level 0 traces the preset's photons and smooths its light once (its lit faces are seen from near); each level
+    beyond traces levels.PHOTONS of the level inside it and smooths RATIO_PASSES times."""
+    solved = []
+    solve = LS.solve
+    monkeypatch.setattr(LS, "solve", lambda *a, **k: solved.append((a[10]["light_photons_m"], k["ratio_passes"]))
+                        or solve(*a, **k))
+    scene = from_sky.scene(sky_mod.from_dict({**SHEET, "domain": {**SHEET["domain"], "horizon_km": 20.0}}))
+    R.render(scene, R.RenderSettings(quality="draft", preset_overrides={"light_photons_m": 0.04,
+                                                                        "light_max_mcells": 0.01}), 8, 8)
+    assert [n for _, n in solved] == [1, levels.RATIO_PASSES, levels.RATIO_PASSES] and levels.RATIO_PASSES > 1
+    assert [p for p, _ in solved] == pytest.approx([0.04, 0.04 * levels.PHOTONS, 0.04 * levels.PHOTONS ** 2])
+
+
 def test_a_bake_with_levels_leaves_out_what_their_weights_remove_and_shows_its_progress(monkeypatch):
     """A level's bakes skip the bricks its weight removes (the inside of the level it surrounds, but for the
     band) and share their procedural coverage, with the same levels as bakes of every brick, each computing its
