@@ -190,6 +190,49 @@ def test_a_wall_far_out_is_entered_by_its_side_where_the_curved_frame_puts_it():
     assert checked > 10
 
 
+def test_a_curved_ray_skips_empty_bricks_without_missing_one_or_stopping_short_of_a_boundary():
+    # Scattered single voxels (250 m) in a 100 km x 100 km layer 1-7 km up, crossed by rays from the ground at
+    # 1-12 deg.  Every point of a skip's path but its last metre (the skip ends just past the boundary) lies in empty
+    # bricks; and a skip after a skip is not a few centimetres long, as when the path (bending from the tangent
+    # that met a brick's side) fell short of the side and needed another step to cross it: twice the empty steps.
+    rng = np.random.default_rng(4)
+    nx, nz, cell = 400, 24, 250.0
+    values = np.zeros((nx, nx, nz), np.float32)
+    for i, j, k in zip(rng.integers(0, nx, 400), rng.integers(0, nx, 400), rng.integers(0, nz, 400)):
+        values[i, j, k] = 1e-4
+    index_to_world = np.diag([cell, cell, cell, 1.0])
+    index_to_world[:3, 3] = (-50e3 + cell / 2, -50e3 + cell / 2, 1000.0 + cell / 2)
+    packed = V.pack([V.CloudVolume.from_dense(values, np.ones_like(values), index_to_world)])
+    clouds = packed.clouds
+    st = R.settings_record(R.RenderSettings(curvature="on"), PRESET, packed, True)
+    origin = (0.0, -49e3, 2.0)
+    skips = short = 0
+    for elevation in (1.0, 2.0, 4.0, 8.0, 12.0):
+        for azimuth in (-20.0, 0.0, 25.0):
+            e, a = math.radians(elevation), math.radians(azimuth)
+            d = (math.cos(e) * math.sin(a), math.cos(e) * math.cos(a), math.sin(e))
+            lo, hi = it.world_box(st, clouds.box_min, clouds.box_max)
+            t, t1 = it.ray_box(origin, d, lo, hi)
+            s0, s1 = it.shell_span(st, origin, d, clouds.box_min[2], clouds.box_max[2])
+            t, t1 = max(t, s0, 0.0), min(t1, s1)
+            skipped = False
+            while t < t1:
+                point = tuple(origin[c] + t * d[c] for c in range(3))
+                inside, length = it.brick_step(st, clouds, *point, d)
+                if inside:
+                    t, skipped = t + length, False
+                    continue
+                if skipped and length < 1.0 and t + length < t1:
+                    short += 1
+                for u in np.arange(t, t + length - 1.0, 10.0):
+                    p = it.cloud_frame(st, *(origin[c] + u * d[c] for c in range(3)))
+                    assert not V.occupied(clouds, *p), (elevation, azimuth, t, u)
+                skips += 1
+                t, skipped = t + length, length < it.CURVED_SKIP_M
+    assert skips > 200
+    assert short == 0
+
+
 def test_the_terrain_lies_on_the_curved_ground():
     # A plateau at 500 m over 300 km x 300 km, seen from 1 km up at 1 deg below the horizontal: the ray meets it
     # where it meets the sphere of the planet's radius + 500 m (33.8 km away), beyond the flat plane (28.6 km).

@@ -119,7 +119,7 @@ def test_overlapping_volumes_add_up_and_a_lookup_ends_where_a_volume_holds_its_c
     directions /= np.linalg.norm(directions, axis=1)[:, None]
     skipped = 0
     for p, d in zip(points[::5], directions):
-        inside, length = V.brick_skip(both, *p, *d, 0.0, 0.0, 0.0)
+        inside, length = V.brick_skip(both, *p, *d)
         if not inside and np.isfinite(length):
             skipped += 1
             along = p + np.linspace(0.0, length, 40, endpoint=False)[:, None] * d     # the next brick from length on

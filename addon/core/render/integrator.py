@@ -231,7 +231,7 @@ def cloud_optical_depth(p: tuple[float, float, float], d: tuple[float, float, fl
     t = max(t0, 0.0)
     tau = 0.0
     while t < t1:
-        inside, length = vol.brick_skip(clouds, px + t * dx, py + t * dy, pz + t * dz, dx, dy, dz, 0.0, 0.0, 0.0)
+        inside, length = vol.brick_skip(clouds, px + t * dx, py + t * dy, pz + t * dz, dx, dy, dz)
         if not inside:
             t += length + 1e-6 * skip_step
             continue
@@ -575,6 +575,30 @@ def _march_air(ray: Ray, path: Path, t0: float, t1: float, steps: int, mass: flo
     return path
 
 
+@njit(inline="always", cache=True)
+def brick_step(settings: Settings, clouds: Clouds, x: float, y: float, z: float,
+               d: tuple[float, float, float]) -> tuple[bool, float]:
+    """At a world point of a ray along d: whether a brick there holds cloud, and then the finest voxel size there
+    (vol.brick_skip); if not, how far the ray can skip through the empty bricks, just past the next boundary."""
+    cx, cy, cz = cloud_frame(settings, x, y, z)
+    dx, dy, dz = cloud_frame_direction(settings, x, y, z, cz, d[0], d[1], d[2])
+    inside, length = vol.brick_skip(clouds, cx, cy, cz, dx, dy, dz)
+    if inside:
+        return True, length
+    if not settings.curvature:
+        return False, length + 1e-6 * settings.skip_step
+    # Over the tangent's skip s the path bends from it by at most cloud_frame_bend(s) per metre: it lies between
+    # the tangent and the line bent by that much, so the shorter of the two lines' skips is safe (the bend of the
+    # longest skip, CURVED_SKIP_M, cut short skips across a brick).  Then past the boundary by that bend: the path
+    # falls short of a brick's side or bottom that the tangent meets, and the next skip was a few centimetres
+    # (twice the empty steps).
+    bx, by, bz = cloud_frame_bend(settings, z, dx, dy, d[2], min(length, CURVED_SKIP_M))
+    _, bent = vol.brick_skip(clouds, cx, cy, cz, dx + bx, dy + by, dz + bz)
+    length = min(min(length, bent) + 1e-6 * settings.skip_step, CURVED_SKIP_M)
+    ex, ey, ez = cloud_frame_bend(settings, z, dx, dy, d[2], length)
+    return False, min(length * (1.0 + abs(ex) + abs(ey) + abs(ez)), CURVED_SKIP_M)
+
+
 @njit(cache=True, _nrt=False)
 def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> tuple[Path, float]:
     """Equations 4 and 5 through the clouds' box, skipping empty bricks; returns the path and where the clouds
@@ -587,16 +611,8 @@ def _march_clouds(ray: Ray, path: Path, t0: float, t1: float, media: Media) -> t
         if max(path.transmittance[0], path.transmittance[1], path.transmittance[2]) < settings.transmittance_min:
             break
         x, y, z = _point(ray, t)
-        cx, cy, cz = cloud_frame(settings, x, y, z)
-        dx, dy, dz = cloud_frame_direction(settings, x, y, z, cz, d[0], d[1], d[2])
-        bx, by, bz = cloud_frame_bend(settings, z, dx, dy, d[2], CURVED_SKIP_M)
-        inside, length = vol.brick_skip(clouds, cx, cy, cz, dx, dy, dz, bx, by, bz)
-        if inside:
-            dt = settings.cloud_step_voxels * length * (1.0 + settings.step_growth * t)
-        else:
-            dt = length + 1e-6 * settings.skip_step     # exactly to the next brick boundary
-            if settings.curvature:
-                dt = min(dt, CURVED_SKIP_M)
+        inside, length = brick_step(settings, clouds, x, y, z, d)
+        dt = settings.cloud_step_voxels * length * (1.0 + settings.step_growth * t) if inside else length
         dt = min(dt, t1 - t)
         path, _ = step(ray, path, t, dt, inside, settings, lighting, shadow, clouds, model)
         if opaque_at == math.inf and path.cloud_transmittance < 0.5:

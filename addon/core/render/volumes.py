@@ -621,32 +621,21 @@ def _brick_exit(f: tuple[float, float, float], g: tuple[float, float, float], n:
                _cell_exit(f[2], g[2], n[2], b[2], size))
 
 
-@njit(inline="always", cache=True)
-def _bent(m: np.ndarray, g: tuple[float, float, float], bx: float, by: float,
-          bz: float) -> tuple[float, float, float]:
-    """The ray's index direction g bent by b (world units per metre): g + M b."""
-    return (g[0] + m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz, g[1] + m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz,
-            g[2] + m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
-
-
 @njit(cache=True, _nrt=False)
-def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float, dz: float, bx: float, by: float,
-               bz: float) -> tuple[bool, float]:
+def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: float,
+               dz: float) -> tuple[bool, float]:
     """Whether any volume's brick at a world point holds cloud, and then the finest voxel size of those volumes
     (the march steps by it, so a volume of fine voxels does not slow the march through coarse ones); if none
     does, the distance along d to the nearest brick boundary (or volume entry) of any volume, which the march
     can skip without missing a cloud.  The volumes after one that holds the point's column alone
     (Clouds.alone) are not looked at: a skip ends inside that volume's tile, where they hold no cloud.  A ray that
-    bends away from d (the planet's curvature,
-    integrator.cloud_frame_bend; b = 0 for a straight ray) lies between d and the line d + b, so the skip is the
-    shorter of the two lines'.
+    bends (the planet's curvature) takes the shorter skip of two lines (integrator.brick_step).
 
     A volume reaches one voxel beyond its outer voxel centres, where trilinear sigma falls to 0: shifted index
     f = index + 0.5 in [-0.5, n + 0.5]; the edge bricks hold that margin."""
     skip = np.inf
     voxel = np.inf
     occ = clouds.occupancy
-    straight = bx == 0.0 and by == 0.0 and bz == 0.0
     for k in range(clouds.layout.shape[0]):
         m = clouds.world_to_index[k]
         fx, fy, fz = _index(m, x, y, z)
@@ -657,8 +646,6 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
         n = (v.nx, v.ny, v.nz)
         if f[0] < -0.5 or f[1] < -0.5 or f[2] < -0.5 or f[0] > n[0] + 0.5 or f[1] > n[1] + 0.5 or f[2] > n[2] + 0.5:
             skip = min(skip, _reach_entry(f, g, n))
-            if not straight:
-                skip = min(skip, _reach_entry(f, _bent(m, g, bx, by, bz), n))
             continue
         alone = _alone(clouds, v, f[0], f[1])
         bi, bj, bk = _brick_of(f[0], n[0], BRICK), _brick_of(f[1], n[1], BRICK), _brick_of(f[2], n[2], BRICK)
@@ -673,8 +660,6 @@ def brick_skip(clouds: Clouds, x: float, y: float, z: float, dx: float, dy: floa
         else:               # the whole tile is empty: skip to its boundary
             bi, bj, bk, size = bi // TILE, bj // TILE, bk // TILE, BRICK * TILE
         skip = min(skip, _brick_exit(f, g, n, (bi, bj, bk), size))
-        if not straight:
-            skip = min(skip, _brick_exit(f, _bent(m, g, bx, by, bz), n, (bi, bj, bk), size))
         if alone:
             break
     if voxel < np.inf:
