@@ -138,6 +138,28 @@ def test_the_filter_keeps_a_lit_face_and_smooths_the_phase_functions_noise():
     assert twice.mean() == pytest.approx(raw.mean(), rel=0.1)
 
 
+def test_the_smoothing_is_the_binomial_kernel_along_its_axes_only_and_keeps_the_total():
+    # A unit value inside a grid of RGB cells: twice along each of the three cell axes, the kernel (1, 2, 1) / 4
+    # convolved with itself, (1, 4, 6, 4, 1) / 16, in every direction, on each channel alone.
+    field = np.zeros((9, 9, 9, 3), np.float32)
+    field[4, 4, 4, 1] = 1.0
+    kept = field.copy()
+    out = LS.smooth(field, 3)
+    k = np.array([1.0, 4.0, 6.0, 4.0, 1.0]) / 16.0
+    np.testing.assert_allclose(out[2:7, 2:7, 2:7, 1], k[:, None, None] * k[None, :, None] * k[None, None, :],
+                               rtol=1e-6)
+    assert out[..., 1].sum() == pytest.approx(1.0, rel=1e-6)
+    assert (out[..., 0] == 0.0).all() and (out[..., 2] == 0.0).all()
+    assert np.array_equal(field, kept)                  # the input is left as it was
+    # At a corner the repeated edges keep the total; a ground (two axes) is smoothed across x and y only.
+    corner = np.zeros((6, 5, 3), np.float32)
+    corner[0, 0] = (1.0, 2.0, 3.0)
+    flat = LS.smooth(corner, 2, passes=3)
+    np.testing.assert_allclose(flat.sum(axis=(0, 1)), (1.0, 2.0, 3.0), rtol=1e-6)
+    np.testing.assert_allclose(flat[..., 1], 2.0 * flat[..., 0], rtol=1e-6)
+    assert flat[0, 0, 0] < 1.0 and flat[1, 0, 0] > 0.0 and flat[0, 1, 0] > 0.0
+
+
 def test_the_droplets_diffraction_peak_does_not_make_the_light_solve_noisy(monkeypatch):
     """A uniform slab's light cells hold the same light (but for depth); with the droplets' phase function itself,
     the few photons heading within a degree of the camera made cells 4-27 times their layer's mean (a spread of

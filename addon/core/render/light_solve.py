@@ -109,6 +109,24 @@ class Field(NamedTuple):
     power: dict
 
 
+class Tallies:
+    """The photons' lane tallies for a run of solves (the levels of one frame), carved from one buffer.  A fresh
+    array's pages are faulted in and zeroed by the system as the photons first touch them, and each level's solve
+    paid that again (docs/measurements.md); a used buffer is zeroed in place."""
+
+    def __init__(self) -> None:
+        self._buffer = np.zeros(0, np.float32)
+
+    def zeros(self, shape: tuple[int, ...]) -> np.ndarray:
+        n = int(np.prod(shape))
+        if self._buffer.size < n:
+            self._buffer = np.zeros(n, np.float32)
+            return self._buffer.reshape(shape)
+        out = self._buffer[:n].reshape(shape)
+        out.fill(0.0)
+        return out
+
+
 def air_dims(dims: tuple[int, int, int] | np.ndarray) -> tuple[int, int, int]:
     """The air cells over a grid of ``dims`` cells (the last ones reach past its box)."""
     return tuple(-(-int(n) // AIR_CELLS) for n in dims)
@@ -593,14 +611,15 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
           l_sun_cl: np.ndarray, sky_radiance: np.ndarray, albedo: np.ndarray, phase: Phase, g: float,
           preset: dict[str, float | str], ground_z: float = 0.0, seed: int = 1,
           box: tuple[np.ndarray, np.ndarray] | None = None, air: bool = True, place: np.ndarray | None = None,
-          ratio_passes: int = 1) -> Field:
+          ratio_passes: int = 1, tallies: Tallies | None = None) -> Field:
     """The scattered light of one frame over the clouds' box (or ``box``, (min xyz, max xyz): one level of
     detail's), down to the ground at ``ground_z``, seen from ``camera``: the sun (towards ``sun_direction``,
     irradiance ``l_sun_cl`` at the clouds) and a uniform sky of ``sky_radiance`` (RGB); the photons scatter by
     Henyey-Greenstein of mean cosine g, the camera sees them through ``phase``; ``air`` off leaves out the air's
     cloud light (a render without air does not read it); ``place``: the level's record as its light is weighed
     (levels.light_places), whose sun photons then aim at the columns the camera reads its light in;
-    ``ratio_passes``: how many times the ratio of the tallies is smoothed (filtered)."""
+    ``ratio_passes``: how many times the ratio of the tallies is smoothed (filtered); ``tallies``: the buffer the
+    photons are tallied in, shared by the solves of one frame."""
     cell = float(preset["light_cell_voxels"]) * min_voxel
     lo, hi = (clouds.box_min, clouds.box_max) if box is None else box
     lo = np.array(lo, float) - cell
@@ -617,7 +636,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     deep = deep_cells(sigma, cell, g, float(preset["light_deep_paths"]))
     grid = LightGrid(sigma, empty_distance(sigma), deep, lo, cell, np.asarray(albedo, float), float(g),
                      np.asarray(camera, float), _view_phase(phase), air)
-    tally = np.zeros((LANES, nx, ny, nz, CHANNELS), np.float32)
+    tally = (tallies or Tallies()).zeros((LANES, nx, ny, nz, CHANNELS))
     air_tally = np.zeros((LANES, *(air_dims((nx, ny, nz)) if air else (1, 1, 1)), 3), np.float32)
     ground = np.zeros((LANES, nx, ny, 3), np.float32)
     flux = np.zeros((LANES, 2))
@@ -630,7 +649,7 @@ def solve(clouds: Clouds, model: Model | None, min_voxel: float, camera: np.ndar
     sky_area = math.pi * float(areas.sum())
     sun_power, sky_power = float(np.mean(l_sun_cl)) * sun_area, float(np.mean(sky_radiance)) * sky_area
     if sun_power + sky_power <= 0.0:
-        return Field(tally[0, ..., LIGHT:FLUENCE], ground[0], air_tally[0], lo, cell,
+        return Field(np.zeros((nx, ny, nz, 3), np.float32), ground[0], air_tally[0], lo, cell,
                      {"entered": 0.0, "left": 0.0, "absorbed": 0.0})
     batches = max(2, int(math.ceil(float(preset["light_photons_m"]) * 1e6 / BATCH)))
     sky_share = 0.0 if sky_power == 0.0 else (1.0 if sun_power == 0.0 else
@@ -751,9 +770,25 @@ def empty_distance(sigma: np.ndarray, limit: int = 32) -> np.ndarray:
 def smooth(field: np.ndarray, axes: int, passes: int = 2) -> np.ndarray:
     """The binomial kernel (1, 2, 1) / 4, ``passes`` times along each of the first ``axes`` axes, edges repeated.
     Two passes take a cell's noise to about a seventh in 3-D, at the cost of a cell's blur."""
-    for axis in [a for _ in range(passes) for a in range(axes)]:
-        padded = np.concatenate([field.take([0], axis), field, field.take([-1], axis)], axis=axis)
-        n = field.shape[axis]
-        field = (0.25 * padded.take(range(0, n), axis) + 0.5 * padded.take(range(1, n + 1), axis)
-                 + 0.25 * padded.take(range(2, n + 2), axis))
-    return np.ascontiguousarray(field, np.float32)
+    field = np.ascontiguousarray(field, np.float32)
+    order = [a for _ in range(passes) for a in range(axes)]
+    buffers = [np.empty_like(field) for _ in range(min(2, len(order)))]
+    for n, axis in enumerate(order):
+        shape = (int(np.prod(field.shape[:axis])), field.shape[axis], int(np.prod(field.shape[axis + 1:])))
+        _binomial(field.reshape(shape), buffers[n % 2].reshape(shape))
+        field = buffers[n % 2]
+    return field
+
+
+@njit(parallel=True, cache=True)
+def _binomial(field: np.ndarray, out: np.ndarray) -> None:
+    """out[a, i, b] = (field[a, i - 1, b] + 2 field[a, i, b] + field[a, i + 1, b]) / 4, edges repeated: the
+    kernel along the middle axis, in place of numpy's shifted copies (each a fresh array whose pages the system
+    faults in: docs/measurements.md)."""
+    na, n, nb = field.shape
+    for m in prange(na * n):
+        a, i = m // n, m % n
+        lo, hi = max(i - 1, 0), min(i + 1, n - 1)
+        for b in range(nb):
+            out[a, i, b] = np.float32(0.25) * field[a, lo, b] + np.float32(0.5) * field[a, i, b] + \
+                np.float32(0.25) * field[a, hi, b]

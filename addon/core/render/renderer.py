@@ -380,6 +380,7 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
     if fields is None:
         scene.light_cache.clear()
         fields = []
+        tallies = light_solve.Tallies()
         for number, place in enumerate(places):
             box, voxel, level_preset = None, packed.min_voxel, preset
             if scene.levels:
@@ -391,7 +392,7 @@ def _light_solve(scene: RenderScene, settings: RenderSettings, lighting: Lightin
                                             ph.mean_cosine(p, 20001), level_preset, ground_z,
                                             seed=settings.light_seed, box=box, air=settings.atmosphere,
                                             place=weighed[number] if scene.levels else None,
-                                            ratio_passes=levels.ratio_passes(number)))
+                                            ratio_passes=levels.ratio_passes(number), tallies=tallies))
         scene.light_cache[key] = fields
     return lighting._replace(**light_solve.stacked(fields, weighed))
 
