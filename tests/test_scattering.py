@@ -160,6 +160,26 @@ def test_the_smoothing_is_the_binomial_kernel_along_its_axes_only_and_keeps_the_
     assert flat[0, 0, 0] < 1.0 and flat[1, 0, 0] > 0.0 and flat[0, 1, 0] > 0.0
 
 
+def test_solves_sharing_one_tally_buffer_give_what_each_gives_alone():
+    # The levels of a frame tally in one buffer (light_solve.Tallies): a smaller grid after a larger one reads
+    # none of the larger one's photons, and a larger one after it grows the buffer.
+    packed = [V.pack([small_slab(tau)]) for tau in (4.0, 16.0)]
+    phase = records.Phase(HG.kind, HG.params, HG.cos_table, HG.values)
+
+    def field(n, tallies, voxel=1.0):
+        clouds = packed[n].clouds
+        return LS.solve(clouds, None, packed[n].min_voxel * voxel, np.array([0.0, 0.0, 3300.0]),
+                        np.array((0.0, 0.5, 0.866)), np.ones(3), np.array((0.05, 0.07, 0.1)), np.full(3, 0.3),
+                        phase, 0.85, PRESET, tallies=tallies)
+    shared = LS.Tallies()
+    first, smaller, larger = field(1, shared), field(0, shared, voxel=2.0), field(1, shared)
+    alone = [field(1, None), field(0, None, voxel=2.0)]
+    assert smaller.values.size < first.values.size
+    for got, want in ((first, alone[0]), (smaller, alone[1]), (larger, alone[0])):
+        assert np.array_equal(got.values, want.values) and np.array_equal(got.ground, want.ground)
+        assert np.array_equal(got.air, want.air) and got.power == want.power
+
+
 def test_the_droplets_diffraction_peak_does_not_make_the_light_solve_noisy(monkeypatch):
     """A uniform slab's light cells hold the same light (but for depth); with the droplets' phase function itself,
     the few photons heading within a degree of the camera made cells 4-27 times their layer's mean (a spread of
