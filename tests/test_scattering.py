@@ -25,11 +25,11 @@ def small_slab(tau, voxel=50.0):
     return bench.slab(tau, voxel=voxel, horizontal=500.0)
 
 
-def solve(volume, albedo, sun=(0.0, 0.5, 0.866), sky=(0.0, 0.0, 0.0), preset=PRESET):
+def solve(volume, albedo, sun=(0.0, 0.5, 0.866), sky=(0.0, 0.0, 0.0), preset=PRESET, cell_scale=1.0, tallies=None):
     packed = V.pack([volume])
     phase = records.Phase(HG.kind, HG.params, HG.cos_table, HG.values)
-    return LS.solve(packed.clouds, None, packed.min_voxel, np.array([0.0, 0.0, 3300.0]), np.array(sun),
-                    np.ones(3), np.array(sky, float), np.full(3, albedo), phase, 0.85, preset)
+    return LS.solve(packed.clouds, None, packed.min_voxel * cell_scale, np.array([0.0, 0.0, 3300.0]), np.array(sun),
+                    np.ones(3), np.array(sky, float), np.full(3, albedo), phase, 0.85, preset, tallies=tallies)
 
 
 @pytest.mark.parametrize("tau", [4.0, 64.0])
@@ -163,17 +163,13 @@ def test_the_smoothing_is_the_binomial_kernel_along_its_axes_only_and_keeps_the_
 def test_solves_sharing_one_tally_buffer_give_what_each_gives_alone():
     # The levels of a frame tally in one buffer (light_solve.Tallies): a smaller grid after a larger one reads
     # none of the larger one's photons, and a larger one after it grows the buffer.
-    packed = [V.pack([small_slab(tau)]) for tau in (4.0, 16.0)]
-    phase = records.Phase(HG.kind, HG.params, HG.cos_table, HG.values)
+    slabs = [small_slab(tau) for tau in (4.0, 16.0)]
 
-    def field(n, tallies, voxel=1.0):
-        clouds = packed[n].clouds
-        return LS.solve(clouds, None, packed[n].min_voxel * voxel, np.array([0.0, 0.0, 3300.0]),
-                        np.array((0.0, 0.5, 0.866)), np.ones(3), np.array((0.05, 0.07, 0.1)), np.full(3, 0.3),
-                        phase, 0.85, PRESET, tallies=tallies)
+    def field(n, tallies, cell_scale=1.0):
+        return solve(slabs[n], 0.3, sky=(0.05, 0.07, 0.1), cell_scale=cell_scale, tallies=tallies)
     shared = LS.Tallies()
-    first, smaller, larger = field(1, shared), field(0, shared, voxel=2.0), field(1, shared)
-    alone = [field(1, None), field(0, None, voxel=2.0)]
+    first, smaller, larger = field(1, shared), field(0, shared, cell_scale=2.0), field(1, shared)
+    alone = [field(1, None), field(0, None, cell_scale=2.0)]
     assert smaller.values.size < first.values.size
     for got, want in ((first, alone[0]), (smaller, alone[1]), (larger, alone[0])):
         assert np.array_equal(got.values, want.values) and np.array_equal(got.ground, want.ground)
