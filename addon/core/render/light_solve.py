@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from .. import levels
+from .. import levels, memory
 from . import integrator as it
 from . import phase as ph
 from . import records
@@ -120,7 +120,7 @@ class Tallies:
     def zeros(self, shape: tuple[int, ...]) -> np.ndarray:
         n = int(np.prod(shape))
         if self._buffer.size < n:
-            self._buffer = np.zeros(n, np.float32)
+            self._buffer = memory.zeros(n, np.float32)
             return self._buffer.reshape(shape)
         out = self._buffer[:n].reshape(shape)
         out.fill(0.0)
