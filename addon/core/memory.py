@@ -1,4 +1,5 @@
-"""The machine's memory, for the budgets that refuse work before it is allocated."""
+"""The machine's memory: its size, for the budgets that refuse work before it is allocated, and zeroed arrays
+the system may back with huge pages."""
 from __future__ import annotations
 
 import os
@@ -17,8 +18,8 @@ def physical_bytes() -> float:
 def zeros(shape: int | tuple[int, ...] | list[int], dtype: type | np.dtype = np.float64) -> np.ndarray:
     """np.zeros that the system may back with huge pages (Linux): numpy advises them for its large np.empty
     arrays, not for the zeroed memory it takes from calloc.  The light solve's tally buffer (512 MB on the 400 km
-    sky) was faulted in 4 kB at a time by the photons' first touches: 370k page faults and over a second of
-    system time a frame, against about 120k with it on huge pages (docs/measurements.md)."""
+    sky) was faulted in 4 kB at a time by the photons' first touches: a frame's page faults 370k against 123k
+    on huge pages, its system time 2.5-2.8 s against 1.6 s (docs/measurements.md)."""
     out = np.empty(shape, dtype)
     out.fill(0)
     return out
